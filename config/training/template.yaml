@@ -11,9 +11,12 @@ model:
   train_partitions: 10       # partitions of each training map (thesis: 10)
   partitions: 40             # K of the instance SPN (GraphSPN: 5-40)
   attempts: null             # partition attempts at inference, K best kept (null: K)
-  # Marginals: posterior = the instance SPN's exact ones; prior = the average of the K
-  # partitions' own marginals (an ensemble; better at completion on COLD, see topo-spn eval).
-  mixing: posterior
+  # Marginals: prior = the average of the K partitions' own exact marginals (an ensemble);
+  # posterior = the instance SPN's exact marginals, each partition weighted by how well it
+  # explains the evidence. On COLD the posterior favours partitions that put unknown places
+  # in small templates and completes worse (README: evaluation). Likelihood, novelty and the
+  # MPE completion are the instance SPN's, exact, either way.
+  mixing: prior
   seed: 0
   spn:                       # random decomposition of each template's variables (thesis 3.1.4)
     depth: null              # split down to single variables

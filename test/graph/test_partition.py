@@ -13,6 +13,7 @@ from topo_spn.graph.templates import PlaceGraph, TemplateError, ThreePath, templ
 
 TEMPLATE_SETS = [
     ["pair_of_threes", "three", "pair", "singleton"],
+    ["pair_of_pairs", "pair_of_threes", "three", "pair", "singleton"],
     ["star", "three", "pair", "singleton"],
     ["pair", "singleton"],
     ["singleton"],
@@ -41,6 +42,16 @@ def test_every_partition_covers_every_place_exactly_once(names, seed) -> None:
             assert np.all((occ.partition >= 0) & (occ.partition < 6))
             filled = occ.places >= 0
             assert filled[:, 0].all()  # slot 0 is always a place
+            for row in occ.places[: 50]:
+                assert is_connected(graph, row[row >= 0]), (occ.template.name, row)
+
+
+def is_connected(graph: PlaceGraph, places: np.ndarray) -> bool:
+    """Whether ``places`` induce a connected subgraph of ``graph``."""
+    inside = np.isin(graph.edges, places).all(axis=1)
+    local = np.searchsorted(np.sort(places), graph.edges[inside])
+    adjacency = scipy.sparse.coo_matrix((np.ones(len(local)), (local[:, 0], local[:, 1])), shape=(places.size,) * 2)
+    return scipy.sparse.csgraph.connected_components(adjacency, directed=False)[0] == 1
 
 
 def test_large_templates_cover_most_places_of_a_grid() -> None:

@@ -8,12 +8,12 @@ import pytest
 from topo_spn.graph.templates import (
     PAD,
     Pair,
-    PairOfThrees,
     PlaceGraph,
     Singleton,
     Star,
     TemplateError,
     ThreePath,
+    pair_of_threes,
     template_by_name,
     template_list,
 )
@@ -72,9 +72,15 @@ def test_mirrored_orders() -> None:
     three = ThreePath().mirrored_orders(graph, np.array([[0, 1, 2]]))[0]
     assert three.tolist() == [[0, 1, 2], [2, 1, 0]]
     # a pair of paths linked end to end: only the order with the link in the middle and its reverse
-    pot = PairOfThrees().mirrored_orders(graph, np.array([[0, 1, 2, 3, 4, 5]]))[0]
+    pot = pair_of_threes().mirrored_orders(graph, np.array([[0, 1, 2, 3, 4, 5]]))[0]
     kept = sorted(tuple(r) for r in pot if r[0] != PAD)
     assert kept == [(0, 1, 2, 3, 4, 5), (5, 4, 3, 2, 1, 0)]
+    # nested: two such pairs linked end to end read the same way (of 128 symmetric orders)
+    long_path = grid_graph(1, 12)
+    pairs = template_by_name("pair_of_pairs")
+    assert pairs.size == 12 and pairs.symmetries.shape == (128, 12)
+    kept = sorted(tuple(r) for r in pairs.mirrored_orders(long_path, np.arange(12)[None])[0] if r[0] != PAD)
+    assert kept == [tuple(range(12)), tuple(range(11, -1, -1))]
     # a star with two arms: the arms swap, empty slots stay last
     star = Star().mirrored_orders(graph, np.array([[1, 0, 2, PAD, PAD]]))[0]
     kept = sorted(tuple(r) for r in star if r[0] != PAD)

@@ -44,6 +44,7 @@ def synthetic_maps() -> list[EvalMap]:
 def test_accuracy_and_auroc() -> None:
     acc = Accuracy.of(np.array([0, 1, 1, 2, 2, 2]), np.array([0, 1, 2, 2, 2, -1]), ("a", "b", "c"))
     assert acc.overall == pytest.approx(4 / 5)
+    assert acc.confusion == [[1, 0, 0], [0, 1, 0], [0, 1, 2]]  # rows: truth, columns: predicted
     assert acc.per_class == {"a": 1.0, "b": 1.0, "c": pytest.approx(2 / 3)}
     assert acc.macro == pytest.approx((1 + 1 + 2 / 3) / 3) and acc.counts == {"a": 1, "b": 1, "c": 3}
     assert np.isnan(Accuracy.of(np.array([0]), np.array([0]), ("a", "b")).per_class["b"])
@@ -90,16 +91,19 @@ def test_run_evaluation_and_report(synthetic_maps, tmp_path: Path) -> None:
     results = report.groups["cross-building"]
     assert set(results) == {"random_mask", "rooms", "noisy low", "noisy medium", "noisy high",
                             "novelty DW<->CR", "novelty 1PO<->2PO", "novelty 1PO<->CR"}
-    methods = {"template SPN", "template (prior mix)", "template SPN (MPE)", "majority", "neighbour vote", "pairwise MRF"}
+    methods = {"template (prior mix)", "template (posterior)", "template (MPE)", "majority", "neighbour vote", "pairwise MRF"}
     assert set(results["random_mask"]) == methods
-    assert set(results["novelty DW<->CR"]) == methods - {"template SPN (MPE)", "template (prior mix)"}
+    assert set(results["novelty DW<->CR"]) == methods - {"template (MPE)", "template (posterior)"}
     for key, per_method in results.items():
         for method, metric in per_method.items():
             value = metric["auroc"] if key.startswith("novelty") else metric["macro"]
             assert 0.0 <= value <= 1.0, (key, method)
     # the template model learns the floors' structure: better than the class prior
-    assert results["random_mask"]["template SPN"]["overall"] > results["random_mask"]["majority"]["overall"]
-    assert results["novelty DW<->CR"]["template SPN"]["auroc"] > 0.75
+    for method in ("template (prior mix)", "template (posterior)"):
+        assert results["random_mask"][method]["overall"] > results["random_mask"]["majority"]["overall"]
+    assert results["novelty DW<->CR"]["template (prior mix)"]["auroc"] > 0.75
+    confusion = np.array(results["rooms"]["pairwise MRF"]["confusion"])
+    assert confusion.shape == (4, 4) and confusion.sum() == sum(results["rooms"]["pairwise MRF"]["counts"].values())
     text = format_report(report)
     assert "cross-building | random_mask" in text and "novelty AUROC" in text and "pairwise MRF" in text
     write_json(report, tmp_path / "report.json")

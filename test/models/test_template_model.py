@@ -82,12 +82,17 @@ def test_infer_clamps_observations_and_infers_the_rest(model) -> None:
     assert arrays.placeholder.sum() == 2 and result.partitions == FAST.partitions
 
 
-def test_prior_mixing_is_an_option(model) -> None:
+def test_marginals_average_the_partitions_by_default_and_exact_posterior_on_request(model) -> None:
     topo_map = example_map()
-    exact, prior = model.infer(topo_map), model.infer(topo_map, mixing="prior")
-    np.testing.assert_allclose(prior.marginals.sum(axis=1), 1.0, atol=1e-5)
-    assert prior.log_likelihood == pytest.approx(exact.log_likelihood)
-    np.testing.assert_array_equal(prior.mpe, exact.mpe)
+    default, exact = model.infer(topo_map), model.infer(topo_map, mixing="posterior")
+    lam = torch.from_numpy(model.evidence(topo_map)).to(torch.float32)[None]
+    spn = model.instance(topo_map)
+    np.testing.assert_allclose(default.marginals, spn.query(lam, "prior").marginals[0].double().numpy(), atol=1e-6)
+    np.testing.assert_allclose(exact.marginals, spn.query(lam, "posterior").marginals[0].double().numpy(), atol=1e-6)
+    assert not np.allclose(default.marginals, exact.marginals, atol=1e-3)
+    np.testing.assert_allclose(default.marginals.sum(axis=1), 1.0, atol=1e-5)
+    assert default.log_likelihood == pytest.approx(exact.log_likelihood)
+    np.testing.assert_array_equal(default.mpe, exact.mpe)
     with pytest.raises(TemplateConfigError, match="mixing"):
         TemplateConfig(mixing="tempered")
 

@@ -57,15 +57,15 @@ class TemplateMethod:
 
     model: TemplateModel
     mpe: bool = False
-    mixing: Mixing = "posterior"
+    mixing: Mixing = "prior"
     partitions: int | None = None
     seed: int = DEFAULT_SEED
 
     @property
     def name(self) -> str:
         if self.mpe:
-            return "template SPN (MPE)"
-        return "template SPN" if self.mixing == "posterior" else "template (prior mix)"
+            return "template (MPE)"
+        return f"template ({'prior mix' if self.mixing == 'prior' else 'posterior'})"
 
     def predict(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray:
         spn = self.model.instance(topo_map, self.partitions, self.seed)

@@ -11,12 +11,15 @@ from scipy.stats import rankdata
 @dataclass(frozen=True)
 class Accuracy:
     """Accuracy of predictions against truth. ``macro`` averages the per-class accuracies
-    of the classes present in the truth (a rare class weighs as much as a common one)."""
+    of the classes present in the truth (a rare class weighs as much as a common one).
+    ``confusion[t][p]`` counts places of true class t predicted as p: it shows *which*
+    classes a method trades for which (e.g. every hidden office called 1PO)."""
 
     overall: float
     macro: float
     per_class: dict[str, float]
     counts: dict[str, int]
+    confusion: list[list[int]]
 
     @classmethod
     def of(cls, predicted: np.ndarray, truth: np.ndarray, categories: tuple[str, ...]) -> Accuracy:
@@ -30,10 +33,18 @@ class Accuracy:
             per_class[name] = float(np.mean(predicted[mask] == c)) if mask.any() else float("nan")
         present = [v for v in per_class.values() if not np.isnan(v)]
         overall = float(np.mean(predicted == truth)) if truth.size else float("nan")
-        return cls(overall, float(np.mean(present)) if present else float("nan"), per_class, counts)
+        c = len(categories)
+        confusion = np.bincount(truth * c + predicted, minlength=c * c).reshape(c, c).tolist()
+        return cls(overall, float(np.mean(present)) if present else float("nan"), per_class, counts, confusion)
 
     def to_dict(self) -> dict:
-        return {"overall": self.overall, "macro": self.macro, "per_class": self.per_class, "counts": self.counts}
+        return {
+            "overall": self.overall,
+            "macro": self.macro,
+            "per_class": self.per_class,
+            "counts": self.counts,
+            "confusion": self.confusion,
+        }
 
 
 def auroc(negative: np.ndarray, positive: np.ndarray) -> float:

@@ -41,7 +41,7 @@ class EvalSettings:
     groups: tuple[str, ...] = ("cross-building", "floors")
     protocols: tuple[str, ...] = PROTOCOLS
     mask_fraction: float = 0.2
-    mask_repeats: int = 5
+    mask_repeats: int = 10
     noise_repeats: int = 3
     partitions: int | None = None
     seed: int = 0
@@ -100,14 +100,14 @@ class EvaluationReport:
 def train_methods(
     split: Split, training: TrainingSettings, progress: bool, place_grid: PlaceGridConfig | None = None
 ) -> list[PlaceMethod]:
-    """The template model (exact marginals, prior-mixed marginals, MPE), the three
+    """The template model (prior-mixed marginals, exact posterior marginals, MPE), the three
     baselines and, with ``place_grid``, the place-grid SPN, fitted on ``split.train``."""
     maps = [m.topo_map for m in split.train]
     categories = split.train[0].categories
     model = TemplateModel.train(maps, training.model, category_set=training.data.categories, progress=progress)
     methods: list[PlaceMethod] = [
-        TemplateMethod(model),
         TemplateMethod(model, mixing="prior"),
+        TemplateMethod(model, mixing="posterior"),
         TemplateMethod(model, mpe=True),
         *(BaselineMethod(cls.fit(maps, categories)) for cls in (Majority, NeighbourVote, PairwiseMRF)),
     ]
@@ -129,7 +129,7 @@ def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSe
     outcomes = Outcomes()
     categories = split.test[0].categories
     # novelty is a likelihood: one per model (the template variants share it)
-    novelty_methods = [m for m in methods if not (isinstance(m, TemplateMethod) and (m.mpe or m.mixing != "posterior"))]
+    novelty_methods = [m for m in methods if not (isinstance(m, TemplateMethod) and (m.mpe or m.mixing != "prior"))]
     for m in tqdm(split.test, desc=f"evaluating {split.name}", unit="map", disable=not progress):
         if "random_mask" in settings.protocols:
             _record(outcomes, "random_mask", methods, m, random_mask(m, rng, settings.mask_fraction, settings.mask_repeats))

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topo_spn.graph.templates import PAD, PairOfThrees, PlaceGraph, Template, TemplateError
+from topo_spn.graph.templates import PAD, LinkedPair, PlaceGraph, Template, TemplateError
 
 
 class PartitionError(RuntimeError):
@@ -100,7 +100,7 @@ def greedy_cover(
     ``available`` [K, N] is updated in place (used places become False). Returns
     (partition [n], places [n, size]) of the accepted occurrences.
     """
-    if isinstance(template, PairOfThrees):
+    if isinstance(template, LinkedPair):
         return _cover_hierarchy(graph, template, available, rng)
     num_parts, n = available.shape
     flat_available = available.reshape(-1)
@@ -153,13 +153,14 @@ def _neighbour_counts(graph: PlaceGraph, taken: np.ndarray, size: int) -> np.nda
 
 
 def _cover_hierarchy(
-    graph: PlaceGraph, template: PairOfThrees, available: np.ndarray, rng: np.random.Generator
+    graph: PlaceGraph, template: LinkedPair, available: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Two levels: paths on the map, then pairs of linked paths on the graph of paths.
+    """Two levels: inner occurrences (e.g. paths) on the map, then pairs of linked ones on
+    the graph of inner occurrences (recursively, for nested hierarchies).
 
-    The supergraph of all K partitions' paths is one disjoint union, so the outer level runs
-    as a single "partition". Paths left unpaired give their places back, for the smaller
-    templates that follow to cover.
+    The supergraph of all K partitions' inner occurrences is one disjoint union, so the
+    outer level runs as a single "partition". Inner occurrences left unpaired give their
+    places back, for the smaller templates that follow to cover.
     """
     num_parts, n = available.shape
     inner_part, inner_places = greedy_cover(graph, template.inner, available, rng)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -276,50 +277,70 @@ class Star(Template):
 
 
 @dataclass(frozen=True, repr=False)
-class PairOfThrees(Template):
-    """The thesis' hierarchy: two three-node paths whose places are linked by an edge.
+class LinkedPair(Template):
+    """The thesis' template hierarchy: two occurrences of ``inner`` linked by an edge.
 
-    Matched in two levels (Algorithm 1 on the map with :class:`ThreePath`, then on the graph
-    of those paths with :class:`Pair`), so :meth:`match_graph` is the outer level's: it
-    works on the supergraph whose nodes are paths. Slots are (A, P, B, A', P', B'); orders
-    that put a linked pair of ends in the middle slots (B, A') are preferred.
+    Matched in two levels (Algorithm 1 on the map with ``inner``, then on the graph of those
+    occurrences with :class:`Pair`), so :meth:`match_graph` is the outer level's: it works on
+    the supergraph whose nodes are inner occurrences. Slots are the first occurrence's, then
+    the second's; orders that put a linked pair of ends in the middle slots are preferred,
+    then orders each half prefers. Nesting gives bigger templates: the pair of three-node
+    paths (6 places, the thesis' hierarchy) and the pair of those (12 places), which sees a
+    whole small room at once.
     """
 
-    inner: Template = field(default_factory=ThreePath)
+    inner: Template = field(default_factory=lambda: ThreePath())
+    name: str = "pair_of_threes"
     outer: Template = field(default_factory=Pair)
 
-    name, size = "pair_of_threes", 6
+    @property
+    def size(self) -> int:  # type: ignore[override]
+        return 2 * self.inner.size
 
     def match_graph(self, graph, part, pivot, available, rng):
         return self.outer.match_graph(graph, part, pivot, available, rng)
 
-    @property
-    def symmetries(self) -> np.ndarray:
-        rev = (2, 1, 0)
+    @cached_property
+    def symmetries(self) -> np.ndarray:  # type: ignore[override]
+        half = self.inner.size
         orders = []
-        for first_rev, second_rev, swap in itertools.product((False, True), repeat=3):
-            a = list(rev) if first_rev else [0, 1, 2]
-            b = [3 + i for i in (rev if second_rev else (0, 1, 2))]
-            orders.append(b + a if swap else a + b)
+        for a, b in itertools.product(self.inner.symmetries, repeat=2):
+            first, second = list(a), [half + i for i in b]
+            orders += [first + second, second + first]
         return np.array(orders)
 
     def order_score(self, graph, places):
-        """2 for an edge between the middle slots (B-A'), 1 each for B-P' and P-A'."""
-        e = graph.has_edge
-        return (
-            2 * e(places[:, 2], places[:, 3]).astype(np.int64)
-            + e(places[:, 2], places[:, 4])
-            + e(places[:, 1], places[:, 3])
-        )
+        """``LINK`` x (2 for an edge between the middle slots, 1 each for the edges from one
+        middle slot to the other half's second slot), plus each half's own order score."""
+        h, e = self.inner.size, graph.has_edge
+        link = 2 * e(places[:, h - 1], places[:, h]).astype(np.int64) + e(places[:, h - 1], places[:, h + 1])
+        link += e(places[:, h - 2], places[:, h])
+        halves = self.inner.order_score(graph, places[:, :h]) + self.inner.order_score(graph, places[:, h:])
+        return LINK * link + halves
+
+    def __repr__(self) -> str:
+        return f"LinkedPair({self.inner!r}, {self.name!r})"
 
 
-TEMPLATES: dict[str, type[Template]] = {
+LINK = 100  # a link between the halves outranks any order the halves prefer
+
+
+def pair_of_threes() -> LinkedPair:
+    return LinkedPair(ThreePath(), "pair_of_threes")
+
+
+def pair_of_pairs() -> LinkedPair:
+    return LinkedPair(pair_of_threes(), "pair_of_pairs")
+
+
+TEMPLATES: dict[str, Callable[[], Template]] = {
     "singleton": Singleton,
     "isolated": Isolated,
     "pair": Pair,
     "three": ThreePath,
     "star": Star,
-    "pair_of_threes": PairOfThrees,
+    "pair_of_threes": pair_of_threes,
+    "pair_of_pairs": pair_of_pairs,
 }
 
 

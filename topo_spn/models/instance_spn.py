@@ -51,6 +51,7 @@ class _Group:
     region: Tensor  # long [n]
     slot: Tensor  # long [n]: region * K + partition, the mixture component it belongs to
     categorical: Tensor | None  # [C] P(X = c) of a one-place template (closed form), else None
+    max_product: Tensor | None  # [C] log max_y P(X = c, y) of a one-place template, else None
 
     def values(self, evidence: Tensor, jacobian: bool) -> tuple[Tensor, Tensor | None]:
         """log S_T of patterns [U, |T|, C] and, if asked, d log S_T / d lam [U, |T|, C].
@@ -70,6 +71,18 @@ class _Group:
             log_value = self.spn.log_likelihood(evidence, self.weights)
             (grad,) = torch.autograd.grad(log_value.sum(), evidence)
         return log_value.detach(), grad
+
+    def mpe(self, evidence: Tensor) -> tuple[Tensor, Tensor]:
+        """Thesis MPE of patterns [U, |T|, C]: (log max-product value [U], assignment [U, |T|]).
+
+        A one-place template's max-product is linear in its one likelihood row, so
+        ``max_{x, y} P(x, y) lam_x = max_x lam_x max_y P(x, y)``: a lookup, not an SPN pass.
+        """
+        if self.max_product is not None:
+            log_value, state = (evidence[:, 0].log() + self.max_product).max(dim=1)
+            return log_value, state[:, None]
+        result = self.spn.mpe(evidence)
+        return result.log_value, result.assignment
 
 
 @dataclass(frozen=True)
@@ -130,12 +143,14 @@ class InstanceSPN:
                 raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
             w = weights[occ.template.name] if weights is not None else detached_weights(spn)
             partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
-            categorical = None
+            categorical = max_product = None
             if spn.num_vars == 1:
                 with torch.no_grad():
                     states = torch.eye(spn.num_states, dtype=spn.dtype)[:, None, :]
                     categorical = spn.log_likelihood(states, w).exp()
-            groups.append(_Group(spn, w, index, partition, region_t, region_t * k + partition, categorical))
+                    max_product = spn.mpe(states).log_value
+            slot = region_t * k + partition
+            groups.append(_Group(spn, w, index, partition, region_t, slot, categorical, max_product))
         self._groups = tuple(groups)
 
     # ------------------------------------------------------------------ values
@@ -183,11 +198,17 @@ class InstanceSPN:
         ``mixing="posterior"`` gives the instance SPN's exact marginals. ``"prior"`` gives
         instead the average of the K partitions' own marginals (each partition's product is
         a valid SPN of its own) with their prior weights 1/K, not re-weighted by how well
-        each partition explains the evidence: an ensemble, not this SPN's marginal. The
-        posterior over partitions is sharp (a few of K dominate, chosen by how typical
-        their tiling of the *observed* places looks), and the prior average is often the
-        better predictor; see the evaluation. Log-likelihood and leave-one-out ratios are
-        exact either way.
+        each partition explains the evidence: an ensemble, not this SPN's marginal.
+
+        Why offer it: the posterior over partitions is sharp and biased against the places
+        being asked about. An unknown place adds nothing to its template's likelihood, so
+        partitions that keep the observed places together in big templates (and leave the
+        unknown ones in singletons) explain the evidence best and take the weight. On COLD
+        (Stockholm model, Freiburg maps, 20 % hidden) the posterior's effective number of
+        partitions is about 9 of 40, and it puts hidden places in singletons 10.3 % of the
+        time against 6.7 % for the uniform weights; the prior average completes better
+        (macro accuracy .80 against .73). Log-likelihood and leave-one-out ratios are exact
+        either way.
         """
         padded = self._padded(lam)
         return self._query(lam, padded, self._patterns(padded), mixing)
@@ -239,9 +260,9 @@ class InstanceSPN:
         batch = lam.shape[0]
         values, decoded = [], []
         for g, pat in zip(self._groups, patterns):
-            result = g.spn.mpe(pat.evidence)
-            values.append(result.log_value[pat.inverse])
-            decoded.append(result.assignment[pat.inverse])  # [B, n, |T|]
+            log_value, assignment = g.mpe(pat.evidence)
+            values.append(log_value[pat.inverse])
+            decoded.append(assignment[pat.inverse])  # [B, n, |T|]
         per_region = self._totals(values, batch, lam).view(batch, self.num_regions, self.num_partitions)
         best_value, best = per_region.max(dim=2)  # [B, R]
         assignment = torch.zeros(batch, padded.shape[1], dtype=torch.long, device=lam.device)

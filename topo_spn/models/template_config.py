@@ -52,8 +52,11 @@ class TemplateConfig:
         attempts: partition attempts at inference, of which the K with the fewest
             occurrences are kept; ``None`` means K (no selection).
         mixing: how :meth:`TemplateModel.infer` mixes the partitions' marginals by default:
-            ``"posterior"`` (the instance SPN's exact marginals) or ``"prior"`` (the average
-            of the partitions' own marginals, an ensemble; see ``InstanceSPN.query``).
+            ``"prior"`` (the default: the average of the K partitions' own exact marginals,
+            an ensemble) or ``"posterior"`` (the instance SPN's exact marginals, which weigh
+            each partition by how well it explains the evidence). The posterior weighting
+            favours partitions that leave the unknown places in small templates, so it
+            completes maps worse; see ``InstanceSPN.query`` and the README's evaluation.
         spn: shape of the template SPNs.
         fit: how each template SPN is trained (``progress`` is set at run time).
         seed: seed of training partitions and SPN structures.
@@ -67,7 +70,7 @@ class TemplateConfig:
     train_partitions: int = 10
     partitions: int = 40
     attempts: int | None = None
-    mixing: str = "posterior"
+    mixing: str = "prior"
     spn: SPNShape = field(default_factory=SPNShape)
     fit: FitConfig = field(default_factory=lambda: FitConfig(method="soft_em", epochs=100, progress=False))
     seed: int = 0

@@ -58,7 +58,9 @@ class TemplateInference:
     Attributes:
         place_ids: [N] place ids.
         categories: the model's categories (columns of ``marginals``).
-        marginals: [N, C] posterior ``P(category | all evidence)``; observed places one-hot.
+        marginals: [N, C] ``P(category | evidence)``; observed places one-hot. With the
+            default ``mixing="prior"`` the average over the K partitions of each partition's
+            exact marginal; with ``"posterior"`` the instance SPN's exact marginal.
         mpe: [N] category index of each place in the MPE completion (thesis MPE: max-product
             over places and the SPN's hidden variables, partition included; observed places
             keep their category). Not necessarily the argmax of the marginals.
