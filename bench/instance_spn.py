@@ -7,7 +7,7 @@ For each map (a COLD map, one synthetic floor, and synthetic buildings of ~1,000
 repeats:
 
 * rebuild: Algorithm-1 partitioning (K partitions) + the instance SPN's index tensors;
-* marginals: one query (log-likelihood, all marginals and per-place novelty), partitions
+* marginals: one query (log-likelihood, all marginals with the model's mixing, per-place novelty), partitions
   cached (the *warm* path: what a map update whose structure did not change costs);
 * infer cold / warm: ``TemplateModel.infer`` (query + MPE + novelty score) with a fresh
   structure (cold: partitions not cached) and with the same structure again (warm).
@@ -119,7 +119,7 @@ def main() -> int:
             seeds = iter(range(10**6))
             rebuild = median_ms(lambda: model.instance(topo_map, k, seed=None), repeats)
             spn = model.instance(topo_map, k)
-            marginals = median_ms(lambda: spn.query(lam_t), repeats)
+            marginals = median_ms(lambda: spn.query(lam_t, model.config.mixing), repeats)
             cold = median_ms(lambda: model.infer(topo_map, evidence=lam, partitions=k, seed=1000 + next(seeds)), repeats)
             model.infer(topo_map, evidence=lam, partitions=k)
             warm = median_ms(lambda: model.infer(topo_map, evidence=lam, partitions=k), repeats)

@@ -7,6 +7,8 @@ data:
 model:
   # Partitioning order, largest first; leftovers go to the next ones; must end with singleton.
   # isolated: places without neighbours (after dropping UN: mostly doorways of dropped rooms).
+  # Also available: star (centre + up to 4 neighbours), pair_of_pairs (12 places: two linked
+  # pair_of_threes; on COLD it generalises worse across buildings, see README).
   templates: [isolated, pair_of_threes, three, pair, singleton]
   train_partitions: 10       # partitions of each training map (thesis: 10)
   partitions: 40             # K of the instance SPN (GraphSPN: 5-40)
