@@ -276,6 +276,9 @@ class Star(Template):
         return np.where(np.all(arms[:, :-1] >= arms[:, 1:], axis=1), 0, -1)
 
 
+LINK = 100  # a link between the halves outranks any order the halves prefer
+
+
 @dataclass(frozen=True, repr=False)
 class LinkedPair(Template):
     """The thesis' template hierarchy: two occurrences of ``inner`` linked by an edge.
@@ -289,8 +292,8 @@ class LinkedPair(Template):
     whole small room at once.
     """
 
-    inner: Template = field(default_factory=lambda: ThreePath())
-    name: str = "pair_of_threes"
+    inner: Template
+    name: str
     outer: Template = field(default_factory=Pair)
 
     @property
@@ -320,9 +323,6 @@ class LinkedPair(Template):
 
     def __repr__(self) -> str:
         return f"LinkedPair({self.inner!r}, {self.name!r})"
-
-
-LINK = 100  # a link between the halves outranks any order the halves prefer
 
 
 def pair_of_threes() -> LinkedPair:

@@ -232,22 +232,24 @@ class InstanceSPN:
         log_value = self._mixture(totals)
         regions = totals.view(batch, self.num_regions, self.num_partitions)
         posterior = torch.softmax(regions, dim=2).flatten(1)  # [B, R * K]: dlogS / dlog(product)
-        grad = self._backward(padded, patterns, jacobians, posterior)
-        if mixing == "prior":
-            marginals = lam * self._backward(padded, patterns, jacobians, torch.full_like(posterior, 1 / self.num_partitions))
+        if mixing == "prior":  # one backward pass for both weightings: the posterior's gives the ratios
+            grad, prior_grad = self._backward(padded, patterns, jacobians, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
+            marginals = lam * prior_grad
         else:
+            (grad,) = self._backward(padded, patterns, jacobians, posterior[None])
             marginals = lam * grad
         marginals = marginals / marginals.sum(dim=2, keepdim=True)  # exact up to rounding
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
     def _backward(self, padded: Tensor, patterns: list[_Patterns], jacobians: list[Tensor], weights: Tensor) -> Tensor:
-        """[B, N, C] sum over occurrences of (weight of its mixture component) x (its pattern's
-        gradient), scattered to its places: dlogS/dlam when ``weights`` is the posterior."""
-        grad = torch.zeros_like(padded)
+        """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
+        sum over occurrences of (its component's weight) x (its pattern's gradient), scattered
+        to its places: dlogS/dlam when the weights are the posterior."""
+        grad = torch.zeros((weights.shape[0], *padded.shape), dtype=padded.dtype, device=padded.device)
         for g, pat, jacobian in zip(self._groups, patterns, jacobians):
-            contrib = weights[:, g.slot][..., None, None] * jacobian[pat.inverse]  # [B, n, |T|, C]
-            grad.index_add_(1, g.index.flatten(), contrib.flatten(1, 2))
-        return grad[:, : self.num_places]
+            contrib = weights[:, :, g.slot][..., None, None] * jacobian[pat.inverse]  # [W, B, n, |T|, C]
+            grad.index_add_(2, g.index.flatten(), contrib.flatten(2, 3))
+        return grad[:, :, : self.num_places]
 
     def mpe(self, lam: Tensor) -> InstanceMPE:
         """Max-product over partitions, then each occurrence of the best one decoded by its
