@@ -33,7 +33,7 @@ import torch
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import Place, TopoMap
-from topo_spn.models.map_evidence import labels
+from topo_spn.models.map_evidence import label_evidence, labels
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 
@@ -73,7 +73,7 @@ def stitched(floors: list[TopoMap], target: int, rng: np.random.Generator) -> To
 
 def realistic_evidence(topo_map: TopoMap, categories: tuple[str, ...], rng: np.random.Generator) -> np.ndarray:
     truth = labels(topo_map, categories)
-    lam = np.where((truth >= 0)[:, None], np.eye(len(categories))[np.maximum(truth, 0)], 1.0)
+    lam = label_evidence(truth, len(categories))
     lam[rng.random(truth.size) < 0.2] = 1.0
     return lam
 

@@ -20,7 +20,7 @@ from topo_spn.evaluation.report import format_report, write_json
 from topo_spn.evaluation.runner import EvalSettings, EvaluationError, run_evaluation
 from topo_spn.evaluation.splits import SplitError, make_splits
 from topo_spn.graph.categories import load_category_set
-from topo_spn.models.map_evidence import labels
+from topo_spn.models.map_evidence import label_evidence, labels
 from topo_spn.models.template_config import TemplateConfig, TrainingSettings
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.spn.learning import FitConfig
@@ -52,6 +52,13 @@ def test_accuracy_and_auroc() -> None:
     assert auroc(np.array([0.3, 0.4]), np.array([0.1, 0.2])) == 0.0
     assert auroc(np.array([0.5, 0.5]), np.array([0.5])) == 0.5
     assert np.isnan(auroc(np.array([]), np.array([1.0])))
+
+
+def test_label_evidence_clamps_labelled_places_and_leaves_the_rest_unknown() -> None:
+    lam = label_evidence(np.array([[2, -1], [0, 1]]), 3)
+    expected = [[[0.0, 0.0, 1.0], [1.0, 1.0, 1.0]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]
+    assert lam.dtype == np.float64
+    np.testing.assert_array_equal(lam, expected)
 
 
 def test_protocols(synthetic_maps) -> None:

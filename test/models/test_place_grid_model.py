@@ -206,3 +206,13 @@ def test_config_from_dict_and_the_repository_settings() -> None:
     for bad in ({"grids": {}}, {"grid": {"rows": 0}}, {"fit": {"method": "magic"}}, {"combine": "mean"}):
         with pytest.raises(PlaceGridError):
             PlaceGridConfig.from_dict(bad)
+
+
+def test_settings_file_rejects_a_data_section_of_the_wrong_type(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text('data:\n  drop_unknown: "no"\n')  # a string, which would read as true
+    with pytest.raises(PlaceGridError, match="drop_unknown a boolean"):
+        PlaceGridSettings.from_yaml(bad)
+    bad.write_text("data:\n  categoires: thesis4\n")
+    with pytest.raises(PlaceGridError, match="categoires"):
+        PlaceGridSettings.from_yaml(bad)

@@ -234,3 +234,12 @@ def test_settings_file_and_validation(tmp_path: Path) -> None:
         TrainingSettings.from_yaml(bad)
     with pytest.raises(TemplateConfigError, match="hard_em|method"):
         TemplateConfig.from_dict({"fit": {"method": "sgd"}})
+
+
+def test_infer_works_inside_inference_mode(model) -> None:
+    topo_map = example_map()
+    plain = model.infer(topo_map)
+    with torch.inference_mode():
+        inside = model.infer(topo_map)
+    np.testing.assert_allclose(inside.marginals, plain.marginals)
+    np.testing.assert_array_equal(inside.mpe, plain.mpe)

@@ -24,26 +24,22 @@ def run(args: argparse.Namespace) -> int:
 
     from topo_spn.ros.introspection import IntrospectionError
     from topo_spn.ros.record import BagRecorder
+    from topo_spn.ros.spinning import tool_node
 
-    rclpy.init()
-    node = rclpy.create_node("topo_spn_record")
-    try:
-        recorder = BagRecorder(node, args.out, args.topics, args.storage, args.discovery_timeout)
-    except (IntrospectionError, FileExistsError, ValueError) as exc:
-        print(f"topo-spn record: {exc}", file=sys.stderr)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        return 1
-    print(f"recording {', '.join(args.topics)} to {args.out}", flush=True)
-    deadline = time.monotonic() + args.duration
-    try:
-        while args.duration <= 0 or time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        stats = recorder.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with tool_node("topo_spn_record") as node:
+        try:
+            recorder = BagRecorder(node, args.out, args.topics, args.storage, args.discovery_timeout)
+        except (IntrospectionError, FileExistsError, ValueError) as exc:
+            print(f"topo-spn record: {exc}", file=sys.stderr)
+            return 1
+        print(f"recording {', '.join(args.topics)} to {args.out}", flush=True)
+        deadline = time.monotonic() + args.duration
+        try:
+            while args.duration <= 0 or time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            stats = recorder.close()  # before tool_node destroys the node and shuts rclpy down
     print("recorded " + ", ".join(f"{n} on {t}" for t, n in stats.messages.items()), flush=True)
     return 0

@@ -1,6 +1,6 @@
 """``topo-spn run``: both nodes in one process, for users without ``ros2 launch``.
 
-``topo_mapper`` and ``spn_inference`` share one multi-threaded executor; parameters come
+``topo_mapper`` and ``spn_inference`` share one single-threaded executor; parameters come
 from params files (default: the package's config/topo_mapper.yaml and
 config/spn_inference.yaml) and any further ``--ros-args``.
 """

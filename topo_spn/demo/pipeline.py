@@ -26,10 +26,9 @@ from pathlib import Path
 
 import torch
 
-from topo_spn.data.bags import read_sequence_bag, read_topics, write_sequence_bag
-from topo_spn.data.msg_types import open_typestore, topo_map_from_msg
+from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.synth import write_floors
-from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, evaluate
+from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, Recording, evaluate
 from topo_spn.graph.categories import load_category_set
 from topo_spn.mapping.figure import draw_mapped_floor
 from topo_spn.mapping.offline import map_sequence_offline
@@ -152,16 +151,15 @@ def run_demo(config: DemoConfig) -> DemoReport:
     finally:
         children.close()
     model = load_model(model_path, "template")
-    report = evaluate(recorded, held_out, category_set, model, config.partitions)
-    _draw(recorded, held_out, out / "semantic_map.png")
+    recording = Recording.read(recorded)
+    report = evaluate(recording, held_out, category_set, model, config.partitions)
+    _draw(recording, held_out, out / "semantic_map.png")
     return report
 
 
-def _draw(recorded: Path, floor, path: Path) -> None:
+def _draw(recording: Recording, floor, path: Path) -> None:
     """PNG of the last map, places coloured by their category in the MPE completion."""
-    topics = read_topics(recorded, open_typestore(), RECORDED_TOPICS)
-    final_map = topo_map_from_msg(topics["/topo_map"][-1])
-    answer = next((m for m in reversed(topics["/semantic_map"]) if m.map_revision == final_map.revision), topics["/semantic_map"][-1])
+    final_map, answer = recording.final()
     mpe = {b.id: b.most_likely or None for b in answer.places}
     categories = [mpe.get(pid, place.category) for pid, place in final_map.places.items()]
     draw_mapped_floor(floor.grid, final_map, path, path=floor.poses[:, 1:3],

@@ -10,6 +10,7 @@ import math
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -72,16 +73,36 @@ def swapped(topo_map: TopoMap, pair: tuple[str, str]) -> TopoMap:
     return copy
 
 
-def evaluate(recorded: Path, floor: Sequence, category_set: CategorySet, model: LoadedModel, partitions: int) -> DemoReport:
-    """The report of one demo run from its recorded bag."""
-    timed = read_timed_topics(recorded, open_typestore(), RECORDED_TOPICS)
-    maps, beliefs = timed.get("/topo_map", []), timed.get("/semantic_map", [])
-    if not maps or not beliefs:
-        raise BagError(f"{recorded}: the demo recorded {len(maps)} maps and {len(beliefs)} semantic maps; expected both")
+@dataclass(frozen=True)
+class Recording:
+    """The demo's recorded bag: (receipt time in ns, message) pairs of /topo_map and of
+    /semantic_map, in bag order."""
+
+    maps: list[tuple[int, Any]]
+    beliefs: list[tuple[int, Any]]
+
+    @classmethod
+    def read(cls, recorded: Path) -> Recording:
+        """Read the bag; a :class:`BagError` unless both topics have messages."""
+        timed = read_timed_topics(recorded, open_typestore(), RECORDED_TOPICS)
+        maps, beliefs = timed.get("/topo_map", []), timed.get("/semantic_map", [])
+        if not maps or not beliefs:
+            raise BagError(f"{recorded}: the demo recorded {len(maps)} maps and {len(beliefs)} semantic maps; expected both")
+        return cls(maps, beliefs)
+
+    def final(self) -> tuple[TopoMap, Any]:
+        """The final map, and the SemanticMap answering its revision, else the last one."""
+        last = self.maps[-1][1]
+        answer = next((m for _, m in reversed(self.beliefs) if m.map_revision == last.revision), self.beliefs[-1][1])
+        return topo_map_from_msg(last), answer
+
+
+def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, model: LoadedModel, partitions: int) -> DemoReport:
+    """The report of one demo run from its recording."""
+    maps, beliefs = recording.maps, recording.beliefs
     map_time = {msg.revision: t for t, msg in maps}
     latencies = [(t - map_time[msg.map_revision]) * 1e-6 for t, msg in beliefs if msg.map_revision in map_time]
-    final_map = topo_map_from_msg(maps[-1][1])
-    final_beliefs = next((m for _, m in reversed(beliefs) if m.map_revision == maps[-1][1].revision), beliefs[-1][1])
+    final_map, final_beliefs = recording.final()
     truth = ground_truth(final_map, floor, category_set)
     arrays = final_map.arrays()
     mpe = {b.id: b.most_likely for b in final_beliefs.places}

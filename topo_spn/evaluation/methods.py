@@ -16,6 +16,7 @@ import torch
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
 from topo_spn.models.instance_spn import Mixing
+from topo_spn.models.map_evidence import label_evidence
 from topo_spn.models.place_grid_model import PlaceGridModel
 from topo_spn.models.template_model import DEFAULT_SEED, TemplateModel
 
@@ -24,6 +25,7 @@ CHUNK = 32  # evidence rows per instance-SPN call (bounds memory on big maps)
 
 class PlaceMethod(Protocol):
     name: str
+    model: object
 
     def predict(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray: ...
 
@@ -79,7 +81,6 @@ class TemplateMethod:
 
     def novelty(self, topo_map: TopoMap, labels: np.ndarray) -> np.ndarray:
         spn = self.model.instance(topo_map, self.partitions, self.seed)
-        c = len(self.model.categories)
-        lam = np.where((labels >= 0)[..., None], np.eye(c)[np.maximum(labels, 0)], 1.0)
+        lam = label_evidence(labels, len(self.model.categories))
         log_value = spn.log_likelihood(torch.from_numpy(lam).to(torch.float32)).double().numpy()
         return -log_value / np.maximum((labels >= 0).sum(axis=1), 1)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topo_spn.evaluation.data import EvalMap
+from topo_spn.models.map_evidence import label_evidence
 
 PROTOCOLS = ("random_mask", "rooms", "noisy", "novelty")
 SWAPS: tuple[tuple[str, str], ...] = (("DW", "CR"), ("1PO", "2PO"), ("1PO", "CR"))
@@ -47,8 +48,7 @@ class QueryBatch:
 
 def _clamped(m: EvalMap) -> np.ndarray:
     """[N, C] evidence with every labelled place clamped, unlabelled ones unknown."""
-    c = len(m.categories)
-    return np.where((m.truth >= 0)[:, None], np.eye(c)[np.maximum(m.truth, 0)], 1.0)
+    return label_evidence(m.truth, len(m.categories))
 
 
 def random_mask(m: EvalMap, rng: np.random.Generator, fraction: float = 0.2, repeats: int = 5) -> QueryBatch:

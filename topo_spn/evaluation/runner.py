@@ -104,7 +104,9 @@ def train_methods(
     baselines and, with ``place_grid``, the place-grid SPN, fitted on ``split.train``."""
     maps = [m.topo_map for m in split.train]
     categories = split.train[0].categories
-    model = TemplateModel.train(maps, training.model, category_set=training.data.categories, progress=progress)
+    # novelty is scored from raw log-likelihoods (AUROC needs only their order): no calibration models
+    config = replace(training.model, calibration_folds=0)
+    model = TemplateModel.train(maps, config, category_set=training.data.categories, progress=progress)
     methods: list[PlaceMethod] = [
         TemplateMethod(model, mixing="prior"),
         TemplateMethod(model, mixing="posterior"),
@@ -123,13 +125,24 @@ def _record(outcomes: Outcomes, key: str, methods: Sequence[PlaceMethod], m: Eva
         outcomes.truths[(key, method.name)].append(truth)
 
 
+def _one_per_model(methods: Sequence[PlaceMethod]) -> list[PlaceMethod]:
+    """The first method of each model: novelty is the model's likelihood, so the variants of
+    one model (mixings, MPE) share it."""
+    seen: set[int] = set()
+    first = []
+    for method in methods:
+        if id(method.model) not in seen:
+            seen.add(id(method.model))
+            first.append(method)
+    return first
+
+
 def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSettings, progress: bool = False) -> Outcomes:
     """Every protocol of ``settings`` on every test map of ``split``."""
     rng = np.random.default_rng(settings.seed)
     outcomes = Outcomes()
     categories = split.test[0].categories
-    # novelty is a likelihood: one per model (the template variants share it)
-    novelty_methods = [m for m in methods if not (isinstance(m, TemplateMethod) and (m.mpe or m.mixing != "prior"))]
+    novelty_methods = _one_per_model(methods)
     for m in tqdm(split.test, desc=f"evaluating {split.name}", unit="map", disable=not progress):
         if "random_mask" in settings.protocols:
             _record(outcomes, "random_mask", methods, m, random_mask(m, rng, settings.mask_fraction, settings.mask_repeats))

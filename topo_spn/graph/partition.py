@@ -177,9 +177,7 @@ def _cover_hierarchy(
     free_paths = np.nonzero(super_free[0])[0]
     available.reshape(-1)[(inner_part[free_paths, None] * n + inner_places[free_paths]).ravel()] = True
     places = inner_places[pairs].reshape(-1, template.size)
-    variants = template.mirrored_orders(graph, places)
-    best = np.argmax(variants[:, :, 0] >= 0, axis=1)  # first order of maximal score
-    return inner_part[pairs[:, 0]], variants[np.arange(places.shape[0]), best]
+    return inner_part[pairs[:, 0]], template.best_order(graph, places)
 
 
 def _concat(parts: list[np.ndarray], places: list[np.ndarray], size: int) -> tuple[np.ndarray, np.ndarray]:

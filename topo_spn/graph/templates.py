@@ -167,14 +167,23 @@ class Template(ABC):
         """[P, S, size]: every distinct symmetric order of each occurrence; orders that score
         below the best, and repeats (a star's empty slots swapped), are marked by a first
         slot of PAD (callers drop them)."""
-        perms = self.symmetries
-        variants = places[:, perms]  # [P, S, size]
-        scores = np.stack([self.order_score(graph, variants[:, s]) for s in range(perms.shape[0])], axis=1)
+        variants, scores = self._scored_orders(graph, places)
         keep = scores == scores.max(axis=1, keepdims=True)
         same = np.all(variants[:, :, None, :] == variants[:, None, :, :], axis=-1)  # [P, S, S]
         keep &= ~np.any(np.tril(same, k=-1), axis=2)  # drop orders equal to an earlier one
         variants[~keep, 0] = PAD
         return variants
+
+    def best_order(self, graph: PlaceGraph, places: np.ndarray) -> np.ndarray:
+        """[P, size] each occurrence in its first order of maximal score (how it is stored)."""
+        variants, scores = self._scored_orders(graph, places)
+        return variants[np.arange(places.shape[0]), scores.argmax(axis=1)]
+
+    def _scored_orders(self, graph: PlaceGraph, places: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every symmetric order of each occurrence [P, S, size] and its score [P, S]."""
+        variants = places[:, self.symmetries]
+        scores = np.stack([self.order_score(graph, variants[:, s]) for s in range(variants.shape[1])], axis=1)
+        return variants, scores
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

@@ -66,11 +66,7 @@ class _Group:
         if not jacobian:
             with torch.no_grad():
                 return self.spn.log_likelihood(evidence, self.weights), None
-        with torch.enable_grad():
-            evidence = evidence.detach().requires_grad_(True)
-            log_value = self.spn.log_likelihood(evidence, self.weights)
-            (grad,) = torch.autograd.grad(log_value.sum(), evidence)
-        return log_value.detach(), grad
+        return self.spn.log_likelihood_and_grad(evidence, self.weights)
 
     def mpe(self, evidence: Tensor) -> tuple[Tensor, Tensor]:
         """Thesis MPE of patterns [U, |T|, C]: (log max-product value [U], assignment [U, |T|]).
@@ -81,7 +77,7 @@ class _Group:
         if self.max_product is not None:
             log_value, state = (evidence[:, 0].log() + self.max_product).max(dim=1)
             return log_value, state[:, None]
-        result = self.spn.mpe(evidence)
+        result = self.spn.mpe(evidence, self.weights)
         return result.log_value, result.assignment
 
 
@@ -141,14 +137,14 @@ class InstanceSPN:
             filled = occ.places >= 0
             if np.any(region_of[np.maximum(occ.places, 0)][filled] != np.broadcast_to(region[:, None], filled.shape)[filled]):
                 raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
-            w = weights[occ.template.name] if weights is not None else detached_weights(spn)
+            w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
             partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
             categorical = max_product = None
             if spn.num_vars == 1:
                 with torch.no_grad():
                     states = torch.eye(spn.num_states, dtype=spn.dtype)[:, None, :]
                     categorical = spn.log_likelihood(states, w).exp()
-                    max_product = spn.mpe(states).log_value
+                    max_product = spn.mpe(states, w).log_value
             slot = region_t * k + partition
             groups.append(_Group(spn, w, index, partition, region_t, slot, categorical, max_product))
         self._groups = tuple(groups)
@@ -318,10 +314,3 @@ def _dedupe(padded: Tensor, codes: Tensor, index: Tensor) -> _Patterns:
     rep_batch, rep_occ = representative // n, representative % n
     evidence = padded[rep_batch[:, None], index[rep_occ]]  # [U, |T|, C]
     return _Patterns(evidence, inverse.view(batch, n))
-
-
-def detached_weights(spn: SPN) -> LogWeights:
-    """The SPN's normalised log-weights as constants (no softmax or parameter graph per query)."""
-    with torch.no_grad():
-        weights = spn.log_weights()
-    return LogWeights(weights.inputs.detach(), tuple(w.detach() for w in weights.sums))

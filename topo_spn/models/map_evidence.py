@@ -44,6 +44,15 @@ def map_evidence(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarray:
     return lam
 
 
+def label_evidence(labels: np.ndarray, num_categories: int) -> np.ndarray:
+    """[..., N, C] evidence of category labels [..., N] (-1 = unknown): a one-hot row clamps
+    a labelled place, a row of ones leaves an unknown one to be inferred. The one rule by
+    which training, evaluation and the benchmarks turn ground truth into a query, so that
+    every method is asked the same question."""
+    labels = np.asarray(labels)
+    return np.where((labels >= 0)[..., None], np.eye(num_categories)[np.maximum(labels, 0)], 1.0)
+
+
 def observed_categories(lam: np.ndarray) -> np.ndarray:
     """[N] the clamped category of each one-hot row of ``lam``, -1 for other rows."""
     one_hot = np.all((lam == 0) | (lam == 1), axis=-1) & (lam.sum(axis=-1) == 1)

@@ -33,12 +33,11 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 from torch import Tensor
 
 from topo_spn.config_files import find_config
 from topo_spn.graph.topo_map import Place, TopoMap
-from topo_spn.models.map_evidence import informed_places, observed_categories
+from topo_spn.models.map_evidence import informed_places, label_evidence, observed_categories
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.place_grid_projection import (
     OUTSIDE,
@@ -51,7 +50,13 @@ from topo_spn.models.place_grid_projection import (
     project_map,
 )
 from topo_spn.models.place_grid_rotation import Combine, combine_orientations, project_orientations, stack_evidence
-from topo_spn.models.template_config import DataSettings
+from topo_spn.models.template_config import (
+    DataSettings,
+    as_mapping,
+    check_keys,
+    read_settings_file,
+    settings_sections,
+)
 from topo_spn.spn import (
     SPN,
     Archive,
@@ -116,13 +121,13 @@ class PlaceGridConfig:
         """From the YAML layout ``{grid: {...}, structure: {...}, fit: {...}, orientations,
         combine, unknown}``; unknown keys are errors (a typo must not fall back to a default)."""
         sections = {"grid": GridSpec, "structure": StructureConfig, "fit": FitConfig}
-        data = dict(_mapping(data, source))
-        _check_keys(data, {f.name for f in dataclasses.fields(cls)}, source)
+        data = as_mapping(data, source, PlaceGridError)
+        check_keys(data, {f.name for f in dataclasses.fields(cls)}, source, PlaceGridError)
         try:
             for name, kind in sections.items():
                 if name in data:
-                    values = _mapping(data[name], f"{source}: {name}")
-                    _check_keys(values, {f.name for f in dataclasses.fields(kind)} - {"progress"}, f"{source}: {name}")
+                    values = as_mapping(data[name], f"{source}: {name}", PlaceGridError)
+                    check_keys(values, {f.name for f in dataclasses.fields(kind)} - {"progress"}, f"{source}: {name}", PlaceGridError)
                     data[name] = kind(**values, **({"progress": False} if kind is FitConfig else {}))
             return cls(**data)
         except (TypeError, ValueError) as exc:  # PlaceGridError included: add the source
@@ -145,15 +150,9 @@ class PlaceGridSettings:
 
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> PlaceGridSettings:
-        try:
-            raw = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise PlaceGridError(f"{path}: cannot read place-grid settings: {exc}") from exc
-        raw = _mapping(raw if raw is not None else {}, str(path))
-        _check_keys(raw, {"data", "model"}, str(path))
-        data = _mapping(raw.get("data", {}), f"{path}: data")
-        _check_keys(data, {f.name for f in dataclasses.fields(DataSettings)}, f"{path}: data")
-        return cls(DataSettings(**data), PlaceGridConfig.from_dict(raw.get("model", {}), f"{path}: model"))
+        raw = read_settings_file(path, "place-grid settings", PlaceGridError)
+        data, model = settings_sections(raw, str(path), PlaceGridError)
+        return cls(data, PlaceGridConfig.from_dict(model, f"{path}: model"))
 
 
 def default_settings_path() -> Path:
@@ -251,6 +250,7 @@ class PlaceGridModel:
         self.lookup = states.lookup(self.categories)  # state of each category
         self._state_names = {int(state): name for name, state in zip(self.categories, self.lookup)}
         self.spn = spn.eval()
+        self._weights = self.spn.frozen_log_weights()
         self.history = [float(h) for h in history]
         self.calibration = calibration or NoveltyCalibration(np.zeros(0))
         self.category_set = category_set
@@ -329,13 +329,14 @@ class PlaceGridModel:
         """Thesis MPE and posterior marginals of grid evidence [B, cells, states] (rows of
         ones = occluded cells)."""
         lam = self._tensor(lam)
-        return GridCompletion(self.spn.mpe(lam).assignment.numpy(), self.spn.marginals(lam).double().numpy())
+        mpe = self.spn.mpe(lam, self._weights).assignment
+        return GridCompletion(mpe.numpy(), self.spn.marginals(lam, self._weights).double().numpy())
 
     def root(self, grids: Sequence[Sequence[PlaceGrid]]) -> tuple[np.ndarray, np.ndarray]:
         """Root log value [B] and chosen orientation [B] of B maps' k-orientation grids."""
         lam = stack_evidence(grids, self.spn.dtype)
         with torch.inference_mode():
-            per_copy = self.spn.log_likelihood(lam).view(len(grids), -1)
+            per_copy = self.spn.log_likelihood(lam, self._weights).view(len(grids), -1)
             value, best = combine_orientations(per_copy, self.config.combine)
         return value.double().numpy(), best.numpy()
 
@@ -393,9 +394,7 @@ class PlaceGridModel:
     def novelty(self, topo_map: TopoMap, labels: np.ndarray) -> np.ndarray:
         """[B] -log S per observed cell of B labellings [B, N] (category indices, -1 =
         unlabelled) of the map: the baselines' interface (higher = more novel)."""
-        labels = np.asarray(labels)
-        lam = np.ones(labels.shape + (len(self.categories),))
-        lam[labels >= 0] = np.eye(len(self.categories))[labels[labels >= 0]]
+        lam = label_evidence(labels, len(self.categories))
         grids = self.project(topo_map, as_query=True)
         return -self._per_observed_cell([[g.with_place_evidence(r) for g in grids] for r in self._rows(lam)])
 
@@ -443,13 +442,3 @@ def _observed_cells(evidence: np.ndarray) -> int:
     """Cells whose indicator row says something (empty cells included)."""
     return int(informed_places(evidence).sum())
 
-
-def _mapping(value: Any, where: str) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise PlaceGridError(f"{where} must be a mapping, got {type(value).__name__}")
-    return dict(value)
-
-
-def _check_keys(data: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    if unknown := sorted(set(data) - allowed):
-        raise PlaceGridError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")

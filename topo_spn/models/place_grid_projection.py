@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
-from topo_spn.models.map_evidence import labels, map_evidence
+from topo_spn.models.map_evidence import label_evidence, labels, map_evidence
 
 LATENT = -1
 """Value of a cell whose state is not observed (a place of unknown category, or occluded)."""
@@ -256,9 +256,7 @@ def place_rows(topo_map: TopoMap, states: CellStates, as_query: bool = False) ->
     if as_query:
         lam = map_evidence(topo_map, categories)
     else:
-        observed = labels(topo_map, categories)
-        lam = np.ones((observed.size, len(categories)))
-        lam[observed >= 0] = np.eye(len(categories))[observed[observed >= 0]]
+        lam = label_evidence(labels(topo_map, categories), len(categories))
     return category_rows(lam, states, states.lookup(categories))
 
 

@@ -13,6 +13,7 @@ Unknown keys are errors (a typo must not silently fall back to a default).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,16 +103,16 @@ class TemplateConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> TemplateConfig:
-        data = dict(_mapping(data, f"{source}: model"))
-        _check_keys(data, {f.name for f in dataclasses.fields(cls)}, f"{source}: model")
+        data = as_mapping(data, f"{source}: model")
+        check_keys(data, {f.name for f in dataclasses.fields(cls)}, f"{source}: model")
         try:
             if "spn" in data:
-                spn = _mapping(data["spn"], f"{source}: model.spn")
-                _check_keys(spn, {f.name for f in dataclasses.fields(SPNShape)}, f"{source}: model.spn")
+                spn = as_mapping(data["spn"], f"{source}: model.spn")
+                check_keys(spn, {f.name for f in dataclasses.fields(SPNShape)}, f"{source}: model.spn")
                 data["spn"] = SPNShape(**spn)
             if "fit" in data:
-                fit = _mapping(data["fit"], f"{source}: model.fit")
-                _check_keys(fit, {f.name for f in dataclasses.fields(FitConfig)} - {"progress"}, f"{source}: model.fit")
+                fit = as_mapping(data["fit"], f"{source}: model.fit")
+                check_keys(fit, {f.name for f in dataclasses.fields(FitConfig)} - {"progress"}, f"{source}: model.fit")
                 data["fit"] = FitConfig(**fit, progress=False)
             if "templates" in data:
                 data["templates"] = tuple(data["templates"])
@@ -128,6 +129,22 @@ class DataSettings:
     categories: str = "thesis4"
     drop_unknown: bool = True
 
+    def __post_init__(self) -> None:
+        # Checked here, not by each file parser, so that every settings file (template,
+        # place grid) rejects e.g. ``drop_unknown: "no"`` instead of reading it as true.
+        if not isinstance(self.categories, str) or not isinstance(self.drop_unknown, bool):
+            raise TemplateConfigError("data.categories must be a string and data.drop_unknown a boolean")
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str, error: type[ValueError] = TemplateConfigError) -> DataSettings:
+        """The ``data`` section of the settings file ``source``; malformed content raises ``error``."""
+        data = as_mapping(data, f"{source}: data", error)
+        check_keys(data, {f.name for f in dataclasses.fields(cls)}, f"{source}: data", error)
+        try:
+            return cls(**data)
+        except TemplateConfigError as exc:
+            raise error(f"{source}: {exc}") from None
+
 
 @dataclass(frozen=True)
 class TrainingSettings:
@@ -138,32 +155,46 @@ class TrainingSettings:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<dict>") -> TrainingSettings:
-        data = _mapping(data if data is not None else {}, source)
-        _check_keys(data, {"data", "model"}, source)
-        raw_data = _mapping(data.get("data", {}), f"{source}: data")
-        _check_keys(raw_data, {f.name for f in dataclasses.fields(DataSettings)}, f"{source}: data")
-        if not isinstance(raw_data.get("categories", ""), str) or not isinstance(raw_data.get("drop_unknown", True), bool):
-            raise TemplateConfigError(f"{source}: data.categories must be a string and data.drop_unknown a boolean")
-        return cls(DataSettings(**raw_data), TemplateConfig.from_dict(data.get("model", {}), source))
+        data_settings, model = settings_sections(data, source)
+        return cls(data_settings, TemplateConfig.from_dict(model, source))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> TrainingSettings:
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise TemplateConfigError(f"{path}: cannot read training settings: {exc}") from exc
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_settings_file(path, "training settings"), str(path))
 
 
-def _mapping(value: Any, where: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise TemplateConfigError(f"{where} must be a mapping, got {type(value).__name__}")
-    return value
+def read_settings_file(path: str | Path, what: str, error: type[ValueError] = TemplateConfigError) -> Any:
+    """The parsed YAML of a settings file; an unreadable file raises ``error``, so that a
+    command reports it like any other bad setting."""
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise error(f"{path}: cannot read {what}: {exc}") from exc
 
 
-def _check_keys(data: dict[str, Any], allowed: set[str], where: str) -> None:
+def settings_sections(
+    raw: Any, source: str, error: type[ValueError] = TemplateConfigError
+) -> tuple[DataSettings, dict[str, Any]]:
+    """The parsed ``data`` section and the raw ``model`` section of a ``config/training``
+    file (every method's file has this layout; an empty file means all defaults)."""
+    raw = as_mapping(raw if raw is not None else {}, source, error)
+    check_keys(raw, {"data", "model"}, source, error)
+    return DataSettings.from_dict(raw.get("data", {}), source, error), raw.get("model", {})
+
+
+def as_mapping(value: Any, where: str, error: type[ValueError] = TemplateConfigError) -> dict[str, Any]:
+    """A copy of the settings section ``value`` (``where`` names it in the ``error``)."""
+    if not isinstance(value, Mapping):
+        raise error(f"{where} must be a mapping, got {type(value).__name__}")
+    return dict(value)
+
+
+def check_keys(
+    data: Mapping[str, Any], allowed: set[str], where: str, error: type[ValueError] = TemplateConfigError
+) -> None:
+    """Unknown keys are errors: a typo must not silently fall back to a default."""
     if unknown := sorted(set(data) - allowed):
-        raise TemplateConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        raise error(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
 
 
 def default_settings_path() -> Path:

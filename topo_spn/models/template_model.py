@@ -29,7 +29,7 @@ from tqdm.auto import tqdm
 from topo_spn.graph.partition import partition_graph
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
-from topo_spn.models.instance_spn import InstanceSPN, Mixing, detached_weights
+from topo_spn.models.instance_spn import InstanceSPN, Mixing
 from topo_spn.models.map_evidence import (
     category_permutation,
     informed_places,
@@ -104,7 +104,7 @@ class TemplateModel:
         self.categories = tuple(self.categories)
         for spn in self.spns.values():
             spn.eval()
-        self._weights = {name: detached_weights(spn) for name, spn in self.spns.items()}
+        self._weights = {name: spn.frozen_log_weights() for name, spn in self.spns.items()}
         missing = [t for t in self.config.templates if t not in self.spns]
         if missing:
             raise TemplateModelError(f"no SPN for template(s) {missing}")

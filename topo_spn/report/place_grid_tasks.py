@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.map_evidence import label_evidence
 from topo_spn.models.place_grid_projection import GridSpec
 
 
@@ -47,10 +48,7 @@ def occlude(evidence: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def hidden_evidence(labels: np.ndarray, hidden: np.ndarray, num_classes: int) -> np.ndarray:
     """[N, C] evidence of a labelled map with the ``hidden`` places' categories unknown."""
-    lam = np.ones((labels.size, num_classes))
-    shown = (labels >= 0) & ~hidden
-    lam[shown] = np.eye(num_classes)[labels[shown]]
-    return lam
+    return label_evidence(np.where(hidden, -1, labels), num_classes)
 
 
 def hide_categories(topo_map: TopoMap, hidden: np.ndarray) -> TopoMap:

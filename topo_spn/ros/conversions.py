@@ -53,7 +53,7 @@ def msg_to_topo_map(msg: TopologicalMap) -> TopoMap:
         raise MessageError(f"invalid TopologicalMap (revision {msg.revision}): {exc}") from exc
 
 
-def semantic_map_msg(source: TopologicalMap, topo_map: TopoMap, beliefs: Beliefs, method: str) -> SemanticMap:
+def semantic_map_msg(source: TopologicalMap, beliefs: Beliefs, method: str) -> SemanticMap:
     """The SemanticMap answering ``source`` (same header and revision)."""
     msg = SemanticMap(header=source.header, map_revision=source.revision, method=method)
     msg.categories = list(beliefs.categories)

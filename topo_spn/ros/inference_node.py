@@ -20,7 +20,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -98,8 +97,8 @@ class SpnInferenceNode(Node):
                 self._lock.notify()
 
     def _on_parameters(self, parameters) -> None:
-        changed = {p.name: p.value for p in parameters}
-        self.params.update(changed)
+        """Reload the model when its file or method changed (``self.params`` is already current)."""
+        changed = {p.name for p in parameters}
         if "model_path" in changed or "method" in changed:
             self._load_model(self.params["model_path"], self.params["method"])
 
@@ -147,10 +146,10 @@ class SpnInferenceNode(Node):
         self.last_map_size = len(topo_map)
         self.stats["maps_processed"] += 1
         self.get_logger().debug(f"inference on {len(topo_map)} places took {self.last_inference_ms:.1f} ms")
-        self.semantic_pub.publish(semantic_map_msg(msg, topo_map, result, self.params["method"]))
+        self.semantic_pub.publish(semantic_map_msg(msg, result, self.params["method"]))
         self.novelty_pub.publish(Float64(data=float(result.novelty)))
         if self.params["publish_markers"]:
-            confidence = result.marginals.max(axis=1) if len(topo_map) else np.zeros(0)
+            confidence = result.marginals.max(axis=1)
             self.marker_pub.publish(map_markers(topo_map, msg.header.stamp, msg.header.frame_id or "map", result.mpe, confidence))
 
     def _publish_diagnostics(self) -> None:

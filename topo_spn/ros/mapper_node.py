@@ -64,7 +64,7 @@ def _parameter_specs() -> list[ParamSpec]:
 class TopoMapperNode(Node):
     def __init__(self) -> None:
         super().__init__("topo_mapper")
-        self.params = declare(self, _parameter_specs(), self._on_parameters)
+        self.params = declare(self, _parameter_specs())
         p = self.params
         self.category_set: CategorySet = load_category_set(p["category_set"])
         config = MapperConfig(
@@ -89,10 +89,6 @@ class TopoMapperNode(Node):
             f"mapping {self.resolve_topic_name(p['map_topic'])} + {self.resolve_topic_name(p['pose_topic'])} "
             f"-> {self.map_pub.topic_name} ({self.category_set.name}: {', '.join(self.mapper.topo_map.categories)})"
         )
-
-    def _on_parameters(self, parameters) -> None:
-        for parameter in parameters:
-            self.params[parameter.name] = parameter.value
 
     # ------------------------------------------------------------------ inputs
     def _on_grid(self, msg: OccupancyGridMsg) -> None:

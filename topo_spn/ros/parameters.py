@@ -64,7 +64,8 @@ def declare(node: Node, specs: Sequence[ParamSpec], on_change: Callable[[list[Pa
 
     Raises :class:`ParameterValueError` when a start-up value is invalid (the node should
     then exit with that message). Later changes are validated by the installed callback;
-    accepted changes are passed to ``on_change``.
+    accepted changes are written into the returned dict (so it stays current) and then
+    passed to ``on_change``.
     """
     by_name = {spec.name: spec for spec in specs}
     values: dict[str, Any] = {}
@@ -83,6 +84,7 @@ def declare(node: Node, specs: Sequence[ParamSpec], on_change: Callable[[list[Pa
             if spec is not None and (reason := spec.problem(parameter.value)) is not None:
                 node.get_logger().warning(f"rejected parameter change: {reason}")
                 return SetParametersResult(successful=False, reason=reason)
+        values.update((parameter.name, parameter.value) for parameter in parameters)
         if on_change is not None:
             on_change(parameters)
         return SetParametersResult(successful=True)

@@ -130,6 +130,13 @@ class SPN(nn.Module):
         """The current normalised log-weights (differentiable with respect to the logits)."""
         return LogWeights(self.inputs.log_weights(), tuple(layer.log_weights() for layer in self.sums))
 
+    def frozen_log_weights(self) -> LogWeights:
+        """The normalised log-weights as constants: a trained model passes them to every query
+        (``weights=``), which then neither recomputes the softmaxes nor tracks parameters."""
+        with torch.no_grad():
+            weights = self.log_weights()
+        return LogWeights(weights.inputs.detach(), tuple(w.detach() for w in weights.sums))
+
     def check_evidence(self, lam: Tensor) -> None:
         """Raise ``ValueError``/``TypeError`` unless ``lam`` is valid ``[B, V, S]`` evidence."""
         check_evidence(lam, self.num_vars, self.num_states, self.dtype)
@@ -174,24 +181,32 @@ class SPN(nn.Module):
         """Same as :meth:`log_likelihood`."""
         return self.log_likelihood(lam)
 
-    def marginals(self, lam: Tensor) -> Tensor:
+    def marginals(self, lam: Tensor, weights: LogWeights | None = None) -> Tensor:
         """All posterior marginals ``P(X_v = s | e)`` ``[B, V, S]``: one upward and one backward pass.
 
         ``S`` is multilinear in ``lam``, so ``P(X_v = s | e) = lam_vs * dS/dlam_vs / S``
         (Darwiche), i.e. ``lam * grad(log S, lam)``.  Observed variables come out one-hot and
         soft evidence acts as likelihoods.  The result carries no gradient; callers that need
-        one (or marginals of a bigger model built from this SPN) differentiate
-        :meth:`log_likelihood` themselves.
+        one differentiate :meth:`log_likelihood` themselves. ``weights``: precomputed
+        log-weights (see :meth:`log_likelihood`).
         """
+        _, grad = self.log_likelihood_and_grad(lam, weights)
+        return lam.detach() * grad
+
+    def log_likelihood_and_grad(self, lam: Tensor, weights: LogWeights | None = None) -> tuple[Tensor, Tensor]:
+        """``log S(lam)`` ``[B]`` and its gradient with respect to ``lam`` ``[B, V, S]``, both
+        without a graph: the one upward + backward pass behind all marginals (also of bigger
+        models built from this SPN). Works inside ``torch.inference_mode`` too."""
         self.check_evidence(lam)
         with torch.inference_mode(False):
-            with torch.no_grad():
-                weights = self.log_weights()
+            if weights is None:
+                with torch.no_grad():
+                    weights = self.log_weights()
             with torch.enable_grad():
                 lam = lam.detach().clone().requires_grad_(True)
                 log_value = self._sum_bank(lam, weights)[-1]
                 (grad,) = torch.autograd.grad(log_value.sum(), lam)
-        return lam.detach() * grad
+        return log_value.detach(), grad
 
     def conditional_log_prob(self, query: Tensor, evidence: Tensor) -> Tensor:
         """``log P(q | e) = log S(q * e) - log S(e)`` per row, for query and evidence ``[B, V, S]``.
@@ -237,10 +252,11 @@ class SPN(nn.Module):
         return Trace(tuple(reversed(traces)), mixture, choose_states(mixture))
 
     @torch.no_grad()
-    def mpe_trace(self, lam: Tensor) -> tuple[Trace, Tensor]:
-        """The MPE induced tree of each row and its log max-product value ``[B]`` (hard EM's E step)."""
+    def mpe_trace(self, lam: Tensor, weights: LogWeights | None = None) -> tuple[Trace, Tensor]:
+        """The MPE induced tree of each row and its log max-product value ``[B]`` (hard EM's E
+        step); ``weights`` as in :meth:`log_likelihood`."""
         self.check_evidence(lam)
-        weights = self.log_weights()
+        weights = self.log_weights() if weights is None else weights
         upward = self._max_upward(lam, weights)
 
         def column(index: int, node: Tensor) -> Tensor:
@@ -251,14 +267,14 @@ class SPN(nn.Module):
 
         return self._decode(lam.shape[0], column, states), upward.bank[-1]
 
-    def mpe(self, lam: Tensor) -> MPEResult:
+    def mpe(self, lam: Tensor, weights: LogWeights | None = None) -> MPEResult:
         """Thesis MPE: ``argmax_{x, y} P(x, y, e)`` over the unobserved variables ``x`` and the
         sums' hidden variables ``y``, with its log max-product value ``log max_{x, y} P(x, y, e)``.
 
         With soft evidence the likelihoods multiply in: ``max_{x, y} P(x, y) prod_v lam[v, x_v]``.
         Observed (one-hot) variables keep their state.  Ties go to the lowest index.
         """
-        trace, log_value = self.mpe_trace(lam)
+        trace, log_value = self.mpe_trace(lam, weights)
         return MPEResult(trace.states.T.contiguous(), log_value)
 
     def sample(self, num_samples: int, generator: torch.Generator | None = None) -> Tensor:
