@@ -7,8 +7,12 @@ For each map (a COLD map, one synthetic floor, and synthetic buildings of ~1,000
 repeats:
 
 * rebuild: Algorithm-1 partitioning (K partitions) + the instance SPN's index tensors;
-* marginals: one query (log-likelihood, all marginals with the model's mixing, per-place novelty), partitions
-  cached (the *warm* path: what a map update whose structure did not change costs);
+* marginals: one instance-SPN query (log-likelihood, all marginals mixed over partitions,
+  per-place novelty), partitions cached (the *warm* path: what a map update whose structure
+  did not change costs);
+* beliefs cold / warm: the default map-wide beliefs (loopy BP over the K partitions'
+  factors, ``TemplateModel.map_bp(...).beliefs``) with a fresh structure (partitioning and
+  factor tensors included) and with the structure cached;
 * infer cold / warm: ``TemplateModel.infer`` (query + MPE + novelty score) with a fresh
   structure (cold: partitions not cached) and with the same structure again (warm).
 
@@ -107,7 +111,10 @@ def main() -> int:
         model = TemplateModel.train(training, TemplateConfig(), category_set="thesis4", progress=False)
         print(f"trained the default template model on {len(training)} maps in {time.perf_counter() - start:.1f} s")
     print(f"templates {', '.join(model.config.templates)}; torch threads {torch.get_num_threads()}")
-    header = f"{'map':30s} {'places':>7s} {'K':>4s} {'rebuild':>9s} {'marginals':>10s} {'infer cold':>11s} {'infer warm':>11s} {'us/place':>9s}"
+    header = (
+        f"{'map':30s} {'places':>7s} {'K':>4s} {'rebuild':>9s} {'marginals':>10s} {'beliefs cold':>13s} "
+        f"{'beliefs warm':>13s} {'BP iter':>8s} {'infer cold':>11s} {'infer warm':>11s} {'us/place':>9s}"
+    )
     print(header)
     print("-" * len(header))
     for name, topo_map in maps:
@@ -120,10 +127,17 @@ def main() -> int:
             rebuild = median_ms(lambda: model.instance(topo_map, k, seed=None), repeats)
             spn = model.instance(topo_map, k)
             marginals = median_ms(lambda: spn.query(lam_t, model.config.mixing), repeats)
+            beliefs_cold = median_ms(lambda: model.map_bp(topo_map, k, seed=2000 + next(seeds)).beliefs(lam_t), repeats)
+            bp = model.map_bp(topo_map, k)
+            beliefs_warm = median_ms(lambda: bp.beliefs(lam_t), repeats)
+            iterations = bp.beliefs(lam_t).iterations
             cold = median_ms(lambda: model.infer(topo_map, evidence=lam, partitions=k, seed=1000 + next(seeds)), repeats)
             model.infer(topo_map, evidence=lam, partitions=k)
             warm = median_ms(lambda: model.infer(topo_map, evidence=lam, partitions=k), repeats)
-            print(f"{name:30s} {n:>7d} {k:>4d} {rebuild:>7.1f}ms {marginals:>8.1f}ms {cold:>9.1f}ms {warm:>9.1f}ms {1e3 * cold / n:>9.1f}")
+            print(
+                f"{name:30s} {n:>7d} {k:>4d} {rebuild:>7.1f}ms {marginals:>8.1f}ms {beliefs_cold:>11.1f}ms "
+                f"{beliefs_warm:>11.1f}ms {iterations:>8d} {cold:>9.1f}ms {warm:>9.1f}ms {1e3 * cold / n:>9.1f}"
+            )
             model.clear_cache()  # keep memory flat across the big maps
     return 0
 

@@ -4,6 +4,7 @@
 data:
   categories: thesis4        # the thesis' 4 classes: DW, CR, 1PO, 2PO (+ MPO, PRO); others UN
   drop_unknown: true         # UN places are dropped with their edges, as in the thesis
+  # (`topo-spn eval` also evaluates the maps with UN kept and with cold10: see --data)
 model:
   # Partitioning order, largest first; leftovers go to the next ones; must end with singleton.
   # isolated: places without neighbours (after dropping UN: mostly doorways of dropped rooms).
@@ -13,7 +14,16 @@ model:
   train_partitions: 10       # partitions of each training map (thesis: 10)
   partitions: 40             # K of the instance SPN (GraphSPN: 5-40)
   attempts: null             # partition attempts at inference, K best kept (null: K)
-  # Marginals: prior = the average of the K partitions' own exact marginals (an ensemble);
+  # Beliefs (the marginals infer returns): map = loopy BP over the whole map with every
+  # template occurrence of every partition a factor (docs/design.md, "Map-wide beliefs");
+  # partitions = the instance SPN's own marginals, mixed as `mixing` says.
+  beliefs: map
+  bp:
+    strength: 2.0            # message exponent x K; chosen on cross-building splits (1-4)
+    iterations: 30           # parallel updates at most (COLD maps converge in ~6)
+    damping: 0.5             # applied once the messages stop converging (see BPSettings)
+    tolerance: 0.001         # stop when no log message changes more
+  # Mixing (beliefs: partitions): prior = the average of the K partitions' own exact marginals (an ensemble);
   # posterior = the instance SPN's exact marginals, each partition weighted by how well it
   # explains the evidence. On COLD the posterior favours partitions that put unknown places
   # in small templates and completes worse (README: evaluation). Likelihood, novelty and the
@@ -24,8 +34,8 @@ model:
     depth: null              # split down to single variables
     num_decompositions: 3
     num_subsets: 2
-    num_sums: 5
-    num_input_mixtures: 5
+    num_sums: null            # null: max(5, number of categories), see SPNShape
+    num_input_mixtures: null
   fit:
     method: soft_em          # soft_em, hard_em or adam (on distinct rows with their weights)
     epochs: 100

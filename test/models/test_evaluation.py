@@ -13,7 +13,7 @@ import yaml
 
 from topo_spn.cli import main
 from topo_spn.data.synth import generate_floors
-from topo_spn.evaluation.data import EvalMap, as_places, load_cold_eval_maps
+from topo_spn.evaluation.data import DATA_SETTINGS, EvalMap, as_places, load_cold_eval_maps
 from topo_spn.evaluation.metrics import Accuracy, auroc
 from topo_spn.evaluation.protocols import NOISE_LEVELS, noisy_evidence, random_mask, room_occlusion, swapped
 from topo_spn.evaluation.report import format_report, write_json
@@ -93,30 +93,45 @@ def test_splits(synthetic_maps) -> None:
 def test_run_evaluation_and_report(synthetic_maps, tmp_path: Path) -> None:
     torch.set_num_threads(1)
     training = TrainingSettings.from_dict({"model": FAST_MODEL})
-    settings = EvalSettings(groups=("cross-building",), mask_repeats=2, noise_repeats=1)
-    report = run_evaluation(synthetic_maps, training, settings, progress=False)
+    settings = EvalSettings(
+        groups=("cross-building",), mask_repeats=2, noise_repeats=1, ball_repeats=2, graphspn_repeats=1
+    )
+    report = run_evaluation(synthetic_maps, training, settings, progress=False, data=DATA_SETTINGS["thesis4"])
     results = report.groups["cross-building"]
-    assert set(results) == {"random_mask", "rooms", "noisy low", "noisy medium", "noisy high",
+    graphspn = {f"graphspn_noisy {i}{part}" for i in range(1, 7) for part in ("", " corrupted")}
+    assert set(results) == {"random_mask", "rooms", "noisy low", "noisy medium", "noisy high", "ball", *graphspn,
                             "novelty DW<->CR", "novelty 1PO<->2PO", "novelty 1PO<->CR"}
-    methods = {"template (prior mix)", "template (posterior)", "template (MPE)", "majority", "neighbour vote", "pairwise MRF"}
+    places = {key: sum(results[key]["majority"]["counts"].values()) for key in results if not key.startswith("novelty")}
+    assert places["graphspn_noisy 1"] == places["noisy low"]  # every place, once per repeat
+    assert 0.1 < places["graphspn_noisy 3 corrupted"] / places["graphspn_noisy 3"] < 0.3
+    assert 0.15 < places["ball"] / (2 * places["rooms"]) < 0.25  # two balls of a fifth of each map
+    methods = {"template (map BP)", "template (prior mix)", "template (posterior)", "template (MPE)", "majority",
+               "neighbour vote", "pairwise MRF"}
     assert set(results["random_mask"]) == methods
+    # novelty once per measure: pseudo-likelihood (map BP) and log S (prior mix, shared by the others)
     assert set(results["novelty DW<->CR"]) == methods - {"template (MPE)", "template (posterior)"}
     for key, per_method in results.items():
         for method, metric in per_method.items():
             value = metric["auroc"] if key.startswith("novelty") else metric["macro"]
             assert 0.0 <= value <= 1.0, (key, method)
     # the template model learns the floors' structure: better than the class prior
-    for method in ("template (prior mix)", "template (posterior)"):
+    for method in ("template (map BP)", "template (prior mix)", "template (posterior)"):
         assert results["random_mask"][method]["overall"] > results["random_mask"]["majority"]["overall"]
-    assert results["novelty DW<->CR"]["template (prior mix)"]["auroc"] > 0.75
+    for method in ("template (map BP)", "template (prior mix)"):
+        assert results["novelty DW<->CR"][method]["auroc"] > 0.75
     confusion = np.array(results["rooms"]["pairwise MRF"]["confusion"])
     assert confusion.shape == (4, 4) and confusion.sum() == sum(results["rooms"]["pairwise MRF"]["counts"].values())
     text = format_report(report)
-    assert "cross-building | random_mask" in text and "novelty AUROC" in text and "pairwise MRF" in text
-    write_json(report, tmp_path / "report.json")
+    assert "thesis4 | cross-building | random_mask" in text and "novelty AUROC" in text and "pairwise MRF" in text
+    assert "thesis4 | cross-building | graphspn_noisy 6 corrupted" in text
+    write_json([report], tmp_path / "report.json")
     data = json.loads((tmp_path / "report.json").read_text())
-    assert set(data["folds"]) == {"Freiburg->Stockholm", "Stockholm->Freiburg"}
-    assert data["settings"]["model"]["partitions"] == 6
+    assert set(data) == {"thesis4"} and set(data["thesis4"]["folds"]) == {"Freiburg->Stockholm", "Stockholm->Freiburg"}
+    assert data["thesis4"]["settings"]["model"]["partitions"] == 6
+    assert data["thesis4"]["settings"]["data"] == {"name": "thesis4", "categories": "thesis4", "drop_unknown": True,
+                                                   "largest_component": False}
+    with pytest.raises(EvaluationError, match="cold10"):  # maps of another data setting
+        run_evaluation(synthetic_maps, training, settings, progress=False, data=DATA_SETTINGS["cold10"])
 
 
 def test_cold_evaluation_maps(cold_dir: Path) -> None:
@@ -129,6 +144,11 @@ def test_cold_evaluation_maps(cold_dir: Path) -> None:
         for room in np.unique(m.rooms):  # a room holds one class
             assert np.unique(m.truth[m.rooms == room]).size == 1
     assert len(make_splits("floors", maps)) == 4
+    with_unknown = DATA_SETTINGS["thesis4+UN"].load(cold_dir)
+    assert with_unknown[0].categories == ("DW", "CR", "1PO", "2PO", "UN")
+    assert sum(len(m.truth) for m in with_unknown) > sum(len(m.truth) for m in maps)
+    for m in DATA_SETTINGS["cold10"].load(cold_dir):
+        assert len(m.topo_map.connected_components()) == 1 and np.all(m.truth >= 0) and len(m.categories) == 10
 
 
 def _fast_settings(path: Path) -> Path:
@@ -158,12 +178,12 @@ def test_train_command_errors(tmp_path: Path, capsys) -> None:
 
 def test_eval_command_on_cold(cold_dir: Path, tmp_path: Path, capsys) -> None:
     code = main(["eval", "--cold", str(cold_dir), "--groups", "cross-building", "--protocols", "random_mask,novelty",
-                 "--config", str(_fast_settings(tmp_path / "fast.yaml")), "--json", str(tmp_path / "r.json"),
-                 "--no-progress"])
+                 "--data", "thesis4", "--config", str(_fast_settings(tmp_path / "fast.yaml")),
+                 "--json", str(tmp_path / "r.json"), "--no-progress"])
     assert code == 0, capsys.readouterr().err
     out = capsys.readouterr().out
-    assert "cross-building | random_mask" in out and "1PO<->2PO" in out
-    assert set(json.loads((tmp_path / "r.json").read_text())["groups"]) == {"cross-building"}
+    assert "thesis4 | cross-building | random_mask" in out and "1PO<->2PO" in out
+    assert set(json.loads((tmp_path / "r.json").read_text())["thesis4"]["groups"]) == {"cross-building"}
 
 
 def test_default_config_trains(synthetic_maps) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import labels
 from topo_spn.models.novelty import NoveltyCalibration
-from topo_spn.models.template_config import TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
+from topo_spn.models.template_config import SPNShape, TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
 from topo_spn.models.template_data import mirrored_rows
 from topo_spn.models.template_file import TemplateFileError
 from topo_spn.models.template_model import TemplateModel, TemplateModelError
@@ -82,19 +83,56 @@ def test_infer_clamps_observations_and_infers_the_rest(model) -> None:
     assert arrays.placeholder.sum() == 2 and result.partitions == FAST.partitions
 
 
-def test_marginals_average_the_partitions_by_default_and_exact_posterior_on_request(model) -> None:
+def test_map_wide_beliefs_by_default_and_partition_mixtures_on_request(model) -> None:
     topo_map = example_map()
-    default, exact = model.infer(topo_map), model.infer(topo_map, mixing="posterior")
+    default = model.infer(topo_map)
+    prior, exact = model.infer(topo_map, mixing="prior"), model.infer(topo_map, mixing="posterior")
     lam = torch.from_numpy(model.evidence(topo_map)).to(torch.float32)[None]
     spn = model.instance(topo_map)
-    np.testing.assert_allclose(default.marginals, spn.query(lam, "prior").marginals[0].double().numpy(), atol=1e-6)
+    np.testing.assert_allclose(default.marginals, model.map_bp(topo_map).beliefs(lam).marginals[0].double().numpy(), atol=1e-6)
+    np.testing.assert_allclose(prior.marginals, spn.query(lam, "prior").marginals[0].double().numpy(), atol=1e-6)
     np.testing.assert_allclose(exact.marginals, spn.query(lam, "posterior").marginals[0].double().numpy(), atol=1e-6)
-    assert not np.allclose(default.marginals, exact.marginals, atol=1e-3)
+    partitions = model.infer(topo_map, beliefs="partitions")  # mixed as the config says (prior)
+    np.testing.assert_allclose(partitions.marginals, prior.marginals, atol=1e-6)
+    assert not np.allclose(default.marginals, prior.marginals, atol=1e-3)
+    assert not np.allclose(prior.marginals, exact.marginals, atol=1e-3)
     np.testing.assert_allclose(default.marginals.sum(axis=1), 1.0, atol=1e-5)
-    assert default.log_likelihood == pytest.approx(exact.log_likelihood)
+    assert default.log_likelihood == pytest.approx(exact.log_likelihood)  # exact instance SPN either way
     np.testing.assert_array_equal(default.mpe, exact.mpe)
     with pytest.raises(TemplateConfigError, match="mixing"):
         TemplateConfig(mixing="tempered")
+    with pytest.raises(TemplateConfigError, match="beliefs"):
+        TemplateConfig(beliefs="loopy")
+
+
+def cycle_map(categories: tuple[str, ...]) -> TopoMap:
+    """A ring of 30 places cycling through ``categories``."""
+    topo_map = TopoMap(categories)
+    for i in range(30):
+        topo_map.add_place(Place(i, float(i), 0.0, category=categories[i % len(categories)]))
+    for i in range(30):
+        topo_map.add_edge(i, (i + 1) % 30, 1.0)
+    return topo_map
+
+
+def test_template_spn_shape_follows_the_category_set() -> None:
+    """max(5, C) sums and input mixtures unless set: 5 for thesis4 (+UN), 11 for cold10 + UN."""
+    shape = SPNShape()
+    assert shape.for_categories(4)["num_sums"] == 5 and shape.for_categories(5)["num_input_mixtures"] == 5
+    assert shape.for_categories(11)["num_sums"] == 11 and shape.for_categories(11)["num_input_mixtures"] == 11
+    assert SPNShape(num_sums=3).for_categories(11)["num_sums"] == 3
+    maps = [cycle_map(("DW", "CR", "1PO", "2PO", "LO", "LAB", "BA", "KT", "MR", "UT"))]
+    trained = TemplateModel.train(maps, replace(FAST, calibration_folds=0, templates=("pair", "singleton")), progress=False)
+    assert trained.spns["pair"].config.num_sums == 10 and trained.spns["pair"].config.num_input_mixtures == 10
+
+
+def test_bp_settings_are_read_from_yaml_and_checked() -> None:
+    config = TemplateConfig.from_dict({"bp": {"strength": 3.0, "iterations": 5}})
+    assert config.bp.strength == 3.0 and config.bp.iterations == 5 and config.bp.damping == 0.5
+    with pytest.raises(TemplateConfigError, match="unknown key"):
+        TemplateConfig.from_dict({"bp": {"strenght": 3.0}})
+    with pytest.raises(TemplateConfigError, match="strength"):
+        TemplateConfig.from_dict({"bp": {"strength": -1.0}})
 
 
 def test_a_placeholder_category_is_not_an_observation(model) -> None:

@@ -143,3 +143,26 @@ def test_fit_rejects_bad_data() -> None:
         fit(spn, torch.full((3, 4), 3), FitConfig(progress=False))
     with pytest.raises(ValueError, match="shape"):
         fit(spn, torch.zeros(3, 5, dtype=torch.long), FitConfig(progress=False))
+
+
+def test_soft_em_separates_rare_states_that_never_co_occur() -> None:
+    """The COLD failure mode of a near-uniform start: two rare states (small and large
+    offices) that pair only with themselves were merged by EM into one. From the peaked start
+    the learned pair joint matches the empirical one."""
+    joint = torch.tensor(
+        [
+            [0.001, 0.025, 0.004, 0.005, 0.021],
+            [0.025, 0.415, 0.001, 0.005, 0.014],
+            [0.004, 0.001, 0.054, 0.001, 0.0],
+            [0.005, 0.005, 0.001, 0.095, 0.0],
+            [0.021, 0.014, 0.0, 0.0, 0.285],
+        ],
+        dtype=torch.float64,
+    )
+    joint = joint / joint.sum()
+    rows = torch.cartesian_prod(torch.arange(5), torch.arange(5))
+    spn = SPN(SPNConfig(2, 5, num_sums=5, num_input_mixtures=5, seed=0)).double()
+    fit(spn, rows, FitConfig(method="soft_em", epochs=100, smoothing=0.0, progress=False), joint.flatten() * 1000)
+    learned = spn.log_likelihood(evidence_from_states(rows, 5, torch.float64)).exp().detach().view(5, 5)
+    assert float((learned - joint).abs().sum()) / 2 < 0.02
+    assert float(learned[2, 3]) < 0.01  # small and large offices stay apart

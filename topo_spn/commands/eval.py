@@ -1,9 +1,11 @@
 """``topo-spn eval``: the template method against baselines on held-out COLD maps.
 
-For every fold of the chosen split groups (cross-building: Stockholm <-> Freiburg;
-floors: each Stockholm floor held out), trains the template model and the baselines on the
-fold's training maps and runs the protocols of DESIGN.md §8 on its test maps; prints one
-table per (group, protocol) and optionally writes everything as JSON.
+For every data setting (``--data``: the category set, unknown places dropped or kept, whole
+maps or their largest component) and every fold of the chosen split groups
+(cross-building: Stockholm <-> Freiburg; floors: each Stockholm floor held out), trains the
+template model and the baselines on the fold's training maps and runs the protocols of
+DESIGN.md §8 on its test maps; prints one table per (data setting, group, protocol) and
+optionally writes everything as JSON, one section per data setting.
 """
 
 from __future__ import annotations
@@ -20,14 +22,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "eval",
         help="evaluate the template method and baselines on held-out COLD maps",
-        description="Train per fold, then map completion (random 20%% and whole rooms), noisy local "
-        "evidence and novelty AUROC for class swaps, against majority / neighbour vote / pairwise MRF.",
+        description="Train per fold, then map completion (random 20%%, whole rooms, a ball around a "
+        "place), noisy local evidence (ours and GraphSPN's) and novelty AUROC for class swaps, against "
+        "majority / neighbour vote / pairwise MRF, once per data setting.",
     )
     parser.add_argument("--cold", type=Path, metavar="DIR", help=f"COLD data folder (default: ${COLD_ENV})")
     parser.add_argument("--config", type=Path, metavar="YAML", help="training settings (default: config/training/template.yaml)")
     parser.add_argument("--groups", default="cross-building,floors", help="comma-separated split groups")
+    parser.add_argument("--protocols", help="comma-separated protocols to run (default: all)")
     parser.add_argument(
-        "--protocols", default="random_mask,rooms,noisy,novelty", help="comma-separated protocols to run"
+        "--data", metavar="SETTINGS",
+        help="comma-separated data settings among thesis4, thesis4+UN, cold10, cold10+UN (default: "
+        "thesis4+UN,cold10); they replace the settings file's data section",
     )
     parser.add_argument("--partitions", type=int, metavar="K", help="K of the instance SPN (default: the settings')")
     parser.add_argument("--seed", type=int, default=0, help="seed of masks and noise")
@@ -42,11 +48,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from topo_spn.data.cold import ColdFormatError
-    from topo_spn.evaluation.data import load_cold_eval_maps
-    from topo_spn.evaluation.report import format_report, write_json
-    from topo_spn.evaluation.runner import EvalSettings, EvaluationError, run_evaluation
+    from topo_spn.evaluation.data import DEFAULT_DATA_SETTINGS, DataSettingError, data_settings
+    from topo_spn.evaluation.protocols import PROTOCOLS
+    from topo_spn.evaluation.report import format_reports, write_json
+    from topo_spn.evaluation.runner import EvalSettings, EvaluationError, evaluate_data_settings
     from topo_spn.evaluation.splits import SplitError
-    from topo_spn.graph.categories import CategorySetError, load_category_set
+    from topo_spn.graph.categories import CategorySetError
     from topo_spn.models.template_config import TemplateConfigError, TrainingSettings, default_settings_path
     from topo_spn.models.place_grid_model import PlaceGridSettings
     from topo_spn.models.place_grid_model import default_settings_path as place_grid_settings_path
@@ -58,24 +65,32 @@ def run(args: argparse.Namespace) -> int:
         print(f"eval: give --cold DIR (or set ${COLD_ENV})", file=sys.stderr)
         return 2
     try:
+        data = data_settings(DEFAULT_DATA_SETTINGS if args.data is None else _names(args.data))
         training = TrainingSettings.from_yaml(args.config or default_settings_path())
         settings = EvalSettings(
-            groups=tuple(g for g in args.groups.split(",") if g),
-            protocols=tuple(p for p in args.protocols.split(",") if p),
+            groups=_names(args.groups),
+            protocols=PROTOCOLS if args.protocols is None else _names(args.protocols),
             partitions=args.partitions,
             seed=args.seed,
         )
-        maps = load_cold_eval_maps(cold, load_category_set(training.data.categories), training.data.drop_unknown)
         place_grid = None
         if args.place_grid is not None:
             path = place_grid_settings_path() if args.place_grid == "default" else Path(args.place_grid)
             place_grid = PlaceGridSettings.from_yaml(path).model
-        report = run_evaluation(maps, training, settings, progress=not args.no_progress, place_grid=place_grid)
-    except (OSError, ColdFormatError, CategorySetError, TemplateConfigError, TemplateModelError, EvaluationError, SplitError, PlaceGridError) as exc:
+        reports = evaluate_data_settings(
+            cold, data, training, settings, progress=not args.no_progress, place_grid=place_grid
+        )
+    except (OSError, ColdFormatError, CategorySetError, DataSettingError, TemplateConfigError, TemplateModelError,
+            EvaluationError, SplitError, PlaceGridError) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 1
-    print(format_report(report))
+    print(format_reports(reports))
     if args.json is not None:
-        write_json(report, args.json)
+        write_json(reports, args.json)
         print(f"\neval: wrote {args.json}")
     return 0
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """The names of a comma-separated option, empty ones left out."""
+    return tuple(name for name in text.split(",") if name)

@@ -18,6 +18,7 @@ from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
 from topo_spn.models.instance_spn import Mixing
 from topo_spn.models.map_evidence import label_evidence
 from topo_spn.models.place_grid_model import PlaceGridModel
+from topo_spn.models.template_config import Beliefs
 from topo_spn.models.template_model import DEFAULT_SEED, TemplateModel
 
 CHUNK = 32  # evidence rows per instance-SPN call (bounds memory on big maps)
@@ -52,13 +53,20 @@ class BaselineMethod:
 
 @dataclass(frozen=True)
 class TemplateMethod:
-    """The template model: per-place marginal argmax (``mixing`` as in
-    :meth:`~topo_spn.models.instance_spn.InstanceSPN.query`), or the MPE completion
-    (``mpe``). Novelty is the negative per-place log-likelihood of the labelling (the
-    calibrated score is a monotone function of it, so AUROC is the same but without ties)."""
+    """The template model: per-place argmax of its map-wide BP beliefs (``beliefs="map"``,
+    the default) or of the instance SPN's marginals (``"partitions"``, mixed as ``mixing``
+    says, see :meth:`~topo_spn.models.instance_spn.InstanceSPN.query`), or the MPE
+    completion (``mpe``).
+
+    Novelty of a full labelling, per place (only its order matters for AUROC): with map-wide
+    beliefs the negative pseudo-log-likelihood ``-mean_v log P(x_v | rest)`` under the
+    product of the partitions (:meth:`~topo_spn.models.map_beliefs.MapBP.pseudo_log_likelihood`),
+    which compares each place with every template context it lies in; otherwise the
+    instance SPN's ``-log S / n`` (the calibrated score is a monotone function of it)."""
 
     model: TemplateModel
     mpe: bool = False
+    beliefs: Beliefs = "map"
     mixing: Mixing = "prior"
     partitions: int | None = None
     seed: int = DEFAULT_SEED
@@ -67,20 +75,34 @@ class TemplateMethod:
     def name(self) -> str:
         if self.mpe:
             return "template (MPE)"
+        if self.beliefs == "map":
+            return "template (map BP)"
         return f"template ({'prior mix' if self.mixing == 'prior' else 'posterior'})"
 
+    @property
+    def novelty_measure(self) -> str:
+        """Methods of one model with equal measures share their novelty scores."""
+        return "pseudo-likelihood" if self.beliefs == "map" and not self.mpe else "log S"
+
     def predict(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray:
-        spn = self.model.instance(topo_map, self.partitions, self.seed)
         out = []
         for chunk in torch.from_numpy(lam).to(torch.float32).split(CHUNK):
             if self.mpe:
-                out.append(spn.mpe(chunk).assignment.numpy())
+                out.append(self.model.instance(topo_map, self.partitions, self.seed).mpe(chunk).assignment.numpy())
+            elif self.beliefs == "map":
+                out.append(self.model.map_bp(topo_map, self.partitions, self.seed).beliefs(chunk).marginals.argmax(dim=2).numpy())
             else:
+                spn = self.model.instance(topo_map, self.partitions, self.seed)
                 out.append(spn.query(chunk, self.mixing).marginals.argmax(dim=2).numpy())
         return np.concatenate(out)
 
     def novelty(self, topo_map: TopoMap, labels: np.ndarray) -> np.ndarray:
+        labelled = np.maximum((labels >= 0).sum(axis=1), 1)
+        if self.novelty_measure == "pseudo-likelihood":
+            bp = self.model.map_bp(topo_map, self.partitions, self.seed)
+            values = bp.pseudo_log_likelihood(torch.from_numpy(labels)).double().numpy()
+            return -np.nansum(values, axis=1) / labelled
         spn = self.model.instance(topo_map, self.partitions, self.seed)
         lam = label_evidence(labels, len(self.model.categories))
         log_value = spn.log_likelihood(torch.from_numpy(lam).to(torch.float32)).double().numpy()
-        return -log_value / np.maximum((labels >= 0).sum(axis=1), 1)
+        return -log_value / labelled

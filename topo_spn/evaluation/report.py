@@ -1,12 +1,14 @@
-"""The evaluation report as text tables (what ``topo-spn eval`` prints) and JSON."""
+"""The evaluation reports as text tables (what ``topo-spn eval`` prints) and JSON, one
+section per data setting."""
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
-from topo_spn.evaluation.runner import EvaluationReport
+from topo_spn.evaluation.runner import EvaluationError, EvaluationReport
 
 
 def _cell(value: float) -> str:
@@ -14,9 +16,11 @@ def _cell(value: float) -> str:
 
 
 def format_report(report: EvaluationReport) -> str:
-    """One accuracy table per (group, query protocol) and one AUROC table per group."""
+    """One accuracy table per (group, query protocol) and one AUROC table per group; groups
+    are titled "<data setting> | <group>" where the report has a data setting."""
     lines: list[str] = []
-    for group, results in report.groups.items():
+    for group_name, results in report.groups.items():
+        group = f"{report.data} | {group_name}" if report.data else group_name
         accuracy_keys = [k for k in results if not k.startswith("novelty")]
         for key in accuracy_keys:
             lines.append(f"\n{group} | {key}: accuracy on scored places")
@@ -37,5 +41,14 @@ def format_report(report: EvaluationReport) -> str:
     return "\n".join(lines).lstrip("\n")
 
 
-def write_json(report: EvaluationReport, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(report.to_json(), indent=2, allow_nan=True) + "\n")
+def format_reports(reports: Sequence[EvaluationReport]) -> str:
+    """The tables of every report, one data setting after the other."""
+    return "\n\n".join(format_report(r) for r in reports)
+
+
+def write_json(reports: Sequence[EvaluationReport], path: str | Path) -> None:
+    """{data setting: report} as JSON; two reports of one data setting would overwrite each other."""
+    if len(names := [r.data for r in reports]) != len(set(names)):
+        raise EvaluationError(f"reports of one data setting twice: {names}")
+    sections = {r.data: r.to_json() for r in reports}
+    Path(path).write_text(json.dumps(sections, indent=2, allow_nan=True) + "\n")

@@ -1,32 +1,38 @@
 """Runs the evaluation: per split fold, train every method on the fold's training maps,
-query its test maps with every protocol, and pool the outcomes over the folds of a group."""
+query its test maps with every protocol, and pool the outcomes over the folds of a group;
+once per data setting (how the COLD maps are given: classes, unknown places, components)."""
 
 from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from topo_spn.evaluation.data import EvalMap
+from topo_spn.evaluation.data import DataSetting, EvalMap
 from topo_spn.evaluation.methods import BaselineMethod, PlaceMethod, TemplateMethod
 from topo_spn.evaluation.metrics import Accuracy, auroc
 from topo_spn.evaluation.protocols import (
+    GRAPHSPN_LEVELS,
     NOISE_LEVELS,
     PROTOCOLS,
     SWAPS,
     QueryBatch,
+    ball_occlusion,
+    graphspn_noisy_evidence,
     noisy_evidence,
     random_mask,
     room_occlusion,
     swapped,
 )
 from topo_spn.evaluation.splits import Split, make_splits
+from topo_spn.graph.categories import load_category_set
 from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
 from topo_spn.models.place_grid_model import PlaceGridConfig, PlaceGridModel
-from topo_spn.models.template_config import TrainingSettings
+from topo_spn.models.template_config import DataSettings, TrainingSettings
 from topo_spn.models.template_model import TemplateModel
 
 
@@ -36,19 +42,28 @@ class EvaluationError(ValueError):
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """What to run. ``partitions`` overrides the model's K (None: the config's)."""
+    """What to run. ``mask_fraction`` is the share of places that ``random_mask`` and
+    ``ball`` hide; the ``*_repeats`` are queries per test map (per noise level for ``noisy``
+    and ``graphspn_noisy``). ``partitions`` overrides the model's K (None: the config's)."""
 
     groups: tuple[str, ...] = ("cross-building", "floors")
     protocols: tuple[str, ...] = PROTOCOLS
     mask_fraction: float = 0.2
     mask_repeats: int = 10
     noise_repeats: int = 3
+    ball_repeats: int = 5
+    graphspn_repeats: int = 3
     partitions: int | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
         if unknown := sorted(set(self.protocols) - set(PROTOCOLS)):
             raise EvaluationError(f"unknown protocol(s) {unknown}; the protocols are {list(PROTOCOLS)}")
+        repeats = ("mask_repeats", "noise_repeats", "ball_repeats", "graphspn_repeats")
+        if bad := [f"{name}={getattr(self, name)}" for name in repeats if getattr(self, name) < 1]:
+            raise EvaluationError(f"repeats must be at least 1: {', '.join(bad)}")
+        if not 0 < self.mask_fraction <= 1:
+            raise EvaluationError(f"mask_fraction must be in (0, 1], got {self.mask_fraction}")
 
 
 @dataclass
@@ -81,14 +96,20 @@ class Outcomes:
 
 @dataclass(frozen=True)
 class EvaluationReport:
+    """The outcome of one data setting: ``groups`` / ``folds`` hold
+    {query key: {method: metrics}} per split group / fold; ``data`` names the data setting
+    ("" for maps given without one)."""
+
     categories: tuple[str, ...]
     settings: dict
     groups: dict[str, dict[str, dict[str, dict]]]
     folds: dict[str, dict[str, dict[str, dict]]]
     training: dict[str, dict]
+    data: str = ""
 
     def to_json(self) -> dict:
         return {
+            "data": self.data,
             "categories": list(self.categories),
             "settings": self.settings,
             "groups": self.groups,
@@ -100,16 +121,17 @@ class EvaluationReport:
 def train_methods(
     split: Split, training: TrainingSettings, progress: bool, place_grid: PlaceGridConfig | None = None
 ) -> list[PlaceMethod]:
-    """The template model (prior-mixed marginals, exact posterior marginals, MPE), the three
-    baselines and, with ``place_grid``, the place-grid SPN, fitted on ``split.train``."""
+    """The template model (map-wide BP beliefs, prior-mixed and exact posterior marginals of
+    the instance SPN, MPE), the three baselines and, with ``place_grid``, the place-grid SPN, fitted on ``split.train``."""
     maps = [m.topo_map for m in split.train]
     categories = split.train[0].categories
     # novelty is scored from raw log-likelihoods (AUROC needs only their order): no calibration models
     config = replace(training.model, calibration_folds=0)
     model = TemplateModel.train(maps, config, category_set=training.data.categories, progress=progress)
     methods: list[PlaceMethod] = [
-        TemplateMethod(model, mixing="prior"),
-        TemplateMethod(model, mixing="posterior"),
+        TemplateMethod(model, beliefs="map"),
+        TemplateMethod(model, beliefs="partitions", mixing="prior"),
+        TemplateMethod(model, beliefs="partitions", mixing="posterior"),
         TemplateMethod(model, mpe=True),
         *(BaselineMethod(cls.fit(maps, categories)) for cls in (Majority, NeighbourVote, PairwiseMRF)),
     ]
@@ -119,20 +141,28 @@ def train_methods(
 
 
 def _record(outcomes: Outcomes, key: str, methods: Sequence[PlaceMethod], m: EvalMap, batch: QueryBatch) -> None:
-    truth = np.broadcast_to(m.truth, batch.scored.shape)[batch.scored]
+    """Each method's predictions of the scored places under ``key``, and of the corrupted
+    ones (where the batch marks them) under ``"<key> corrupted"``, from one prediction."""
+    masks = {key: batch.scored}
+    if batch.corrupted is not None:
+        masks[f"{key} corrupted"] = batch.scored & batch.corrupted
+    truth = np.broadcast_to(m.truth, batch.scored.shape)
     for method in methods:
-        outcomes.predictions[(key, method.name)].append(method.predict(m.topo_map, batch.lam)[batch.scored])
-        outcomes.truths[(key, method.name)].append(truth)
+        predicted = method.predict(m.topo_map, batch.lam)
+        for name, mask in masks.items():
+            outcomes.predictions[(name, method.name)].append(predicted[mask])
+            outcomes.truths[(name, method.name)].append(truth[mask])
 
 
-def _one_per_model(methods: Sequence[PlaceMethod]) -> list[PlaceMethod]:
-    """The first method of each model: novelty is the model's likelihood, so the variants of
-    one model (mixings, MPE) share it."""
-    seen: set[int] = set()
+def _one_per_measure(methods: Sequence[PlaceMethod]) -> list[PlaceMethod]:
+    """The first method of each (model, novelty measure): the variants of one model that
+    score novelty alike (e.g. its partition mixings and MPE, all by log S) share it."""
+    seen: set[tuple[int, str]] = set()
     first = []
     for method in methods:
-        if id(method.model) not in seen:
-            seen.add(id(method.model))
+        key = (id(method.model), getattr(method, "novelty_measure", ""))
+        if key not in seen:
+            seen.add(key)
             first.append(method)
     return first
 
@@ -142,7 +172,7 @@ def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSe
     rng = np.random.default_rng(settings.seed)
     outcomes = Outcomes()
     categories = split.test[0].categories
-    novelty_methods = _one_per_model(methods)
+    novelty_methods = _one_per_measure(methods)
     for m in tqdm(split.test, desc=f"evaluating {split.name}", unit="map", disable=not progress):
         if "random_mask" in settings.protocols:
             _record(outcomes, "random_mask", methods, m, random_mask(m, rng, settings.mask_fraction, settings.mask_repeats))
@@ -151,6 +181,13 @@ def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSe
         if "noisy" in settings.protocols:
             for level in NOISE_LEVELS:
                 _record(outcomes, f"noisy {level.name}", methods, m, noisy_evidence(m, rng, level, repeats=settings.noise_repeats))
+        # after the older protocols, so that their random draws stay what they were
+        if "ball" in settings.protocols:
+            _record(outcomes, "ball", methods, m, ball_occlusion(m, rng, settings.mask_fraction, settings.ball_repeats))
+        if "graphspn_noisy" in settings.protocols:
+            for graphspn_level in GRAPHSPN_LEVELS:
+                batch = graphspn_noisy_evidence(m, rng, graphspn_level, repeats=settings.graphspn_repeats)
+                _record(outcomes, f"graphspn_noisy {graphspn_level.name}", methods, m, batch)
         if "novelty" in settings.protocols:
             for a, b in SWAPS:
                 ia, ib = categories.index(a), categories.index(b)
@@ -164,15 +201,31 @@ def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSe
     return outcomes
 
 
+def _in_data_setting(maps: Sequence[EvalMap], training: TrainingSettings, data: DataSetting) -> TrainingSettings:
+    """``training`` with the data section of ``data`` (the models learn its category set),
+    once the maps are checked to be in that setting's categories."""
+    expected = load_category_set(data.categories).categories(data.drop_unknown)
+    if maps[0].categories != expected:
+        raise EvaluationError(
+            f"data setting {data.name!r} has categories {list(expected)}, the maps {list(maps[0].categories)}"
+        )
+    return replace(training, data=DataSettings(data.categories, data.drop_unknown))
+
+
 def run_evaluation(
     maps: Sequence[EvalMap],
     training: TrainingSettings,
     settings: EvalSettings,
     progress: bool = True,
     place_grid: PlaceGridConfig | None = None,
+    data: DataSetting | None = None,
 ) -> EvaluationReport:
     """Train and evaluate on every fold of every split group (the place-grid SPN too when
-    ``place_grid`` is given); pool outcomes per group."""
+    ``place_grid`` is given); pool outcomes per group. With ``data`` the maps are in that
+    data setting, which replaces the data section of ``training``; without, they are in
+    ``training.data``'s."""
+    if data is not None:
+        training = _in_data_setting(maps, training, data)
     if settings.partitions is not None:
         k, attempts = settings.partitions, training.model.attempts
         model = replace(training.model, partitions=k, attempts=None if attempts is None else max(attempts, k))
@@ -191,8 +244,25 @@ def run_evaluation(
         groups[group] = pooled.summary(categories)
     return EvaluationReport(
         categories=categories,
-        settings={"evaluation": asdict(settings), "model": training.model.to_dict(), "data": asdict(training.data)},
+        settings={
+            "evaluation": asdict(settings),
+            "model": training.model.to_dict(),
+            "data": asdict(training.data if data is None else data),
+        },
         groups=groups,
         folds=folds,
         training=history,
+        data="" if data is None else data.name,
     )
+
+
+def evaluate_data_settings(
+    cold_root: str | Path,
+    data: Sequence[DataSetting],
+    training: TrainingSettings,
+    settings: EvalSettings,
+    progress: bool = True,
+    place_grid: PlaceGridConfig | None = None,
+) -> list[EvaluationReport]:
+    """One report per data setting, on the COLD maps under ``cold_root`` as it gives them."""
+    return [run_evaluation(d.load(cold_root), training, settings, progress, place_grid, d) for d in data]

@@ -16,13 +16,17 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
 from topo_spn.config_files import find_config
 from topo_spn.graph.templates import TemplateError, template_list
 from topo_spn.models.instance_spn import MIXINGS
+from topo_spn.models.map_beliefs import BPSettings
+
+Beliefs = Literal["map", "partitions"]
+BELIEFS: tuple[Beliefs, ...] = ("map", "partitions")
 from topo_spn.spn.learning import FitConfig
 
 
@@ -30,16 +34,40 @@ class TemplateConfigError(ValueError):
     """A training settings file or dict is malformed."""
 
 
+MIN_MIXTURES = 5  # sums and input mixtures of a template SPN for up to five categories
+
+
 @dataclass(frozen=True)
 class SPNShape:
     """Structure of every template SPN (see :class:`topo_spn.spn.structure.SPNConfig`);
-    the number of variables and states come from the template and the categories."""
+    the number of variables and states come from the template and the categories.
+
+    ``num_sums`` and ``num_input_mixtures`` left at None follow the category set:
+    ``max(5, C)`` for C categories (:meth:`for_categories`). Why: an input mixture starts
+    peaked on one category (``topo_spn.spn.layers``), so with fewer mixtures than categories
+    some categories share one and the template cannot tell them apart. On COLD, 5 x 5 is
+    enough for the five classes of ``thesis4`` with UN kept (8 x 8 and 12 x 12 changed
+    cross-building accuracy by less than .01 at 1.5-3x the time), while the ten classes of
+    ``cold10`` at 5 x 5 never corrected a corrupted kitchen, lab, meeting room or bathroom
+    (docs/design.md, "Template SPNs").
+    """
 
     depth: int | None = None
     num_decompositions: int = 3
     num_subsets: int = 2
-    num_sums: int = 5
-    num_input_mixtures: int = 5
+    num_sums: int | None = None
+    num_input_mixtures: int | None = None
+
+    def for_categories(self, num_categories: int) -> dict[str, int | None]:
+        """The shape fields for ``num_categories`` states, the rule filling what is None."""
+        default = max(MIN_MIXTURES, num_categories)
+        return {
+            "depth": self.depth,
+            "num_decompositions": self.num_decompositions,
+            "num_subsets": self.num_subsets,
+            "num_sums": default if self.num_sums is None else self.num_sums,
+            "num_input_mixtures": default if self.num_input_mixtures is None else self.num_input_mixtures,
+        }
 
 
 @dataclass(frozen=True)
@@ -52,7 +80,12 @@ class TemplateConfig:
         partitions: K, partitions of the instance SPN at inference (GraphSPN used 5-40).
         attempts: partition attempts at inference, of which the K with the fewest
             occurrences are kept; ``None`` means K (no selection).
-        mixing: how :meth:`TemplateModel.infer` mixes the partitions' marginals by default:
+        beliefs: what :meth:`TemplateModel.infer` returns as marginals by default:
+            ``"map"`` (map-wide loopy BP with the template SPNs as factors, settings ``bp``;
+            see :mod:`topo_spn.models.map_beliefs`) or ``"partitions"`` (the instance SPN's
+            partitions, mixed as ``mixing`` says).
+        bp: loopy BP settings of the map-wide beliefs.
+        mixing: how the partitions' marginals are mixed with ``beliefs="partitions"``:
             ``"prior"`` (the default: the average of the K partitions' own exact marginals,
             an ensemble) or ``"posterior"`` (the instance SPN's exact marginals, which weigh
             each partition by how well it explains the evidence). The posterior weighting
@@ -71,6 +104,8 @@ class TemplateConfig:
     train_partitions: int = 10
     partitions: int = 40
     attempts: int | None = None
+    beliefs: str = "map"
+    bp: BPSettings = field(default_factory=BPSettings)
     mixing: str = "prior"
     spn: SPNShape = field(default_factory=SPNShape)
     fit: FitConfig = field(default_factory=lambda: FitConfig(method="soft_em", epochs=100, progress=False))
@@ -89,6 +124,8 @@ class TemplateConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise TemplateConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.beliefs not in BELIEFS:
+            raise TemplateConfigError(f"beliefs must be one of {list(BELIEFS)}, got {self.beliefs!r}")
         if self.mixing not in MIXINGS:
             raise TemplateConfigError(f"mixing must be one of {list(MIXINGS)}, got {self.mixing!r}")
         if self.attempts is not None and (not isinstance(self.attempts, int) or self.attempts < self.partitions):
@@ -110,6 +147,10 @@ class TemplateConfig:
                 spn = as_mapping(data["spn"], f"{source}: model.spn")
                 check_keys(spn, {f.name for f in dataclasses.fields(SPNShape)}, f"{source}: model.spn")
                 data["spn"] = SPNShape(**spn)
+            if "bp" in data:
+                bp = as_mapping(data["bp"], f"{source}: model.bp")
+                check_keys(bp, {f.name for f in dataclasses.fields(BPSettings)}, f"{source}: model.bp")
+                data["bp"] = BPSettings(**bp)
             if "fit" in data:
                 fit = as_mapping(data["fit"], f"{source}: model.fit")
                 check_keys(fit, {f.name for f in dataclasses.fields(FitConfig)} - {"progress"}, f"{source}: model.fit")

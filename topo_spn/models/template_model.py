@@ -26,10 +26,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from topo_spn.graph.partition import partition_graph
+from topo_spn.graph.partition import PartitionSet, partition_graph
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.instance_spn import InstanceSPN, Mixing
+from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import (
     category_permutation,
     informed_places,
@@ -37,7 +38,7 @@ from topo_spn.models.map_evidence import (
     observed_categories,
 )
 from topo_spn.models.novelty import NoveltyCalibration
-from topo_spn.models.template_config import TemplateConfig
+from topo_spn.models.template_config import Beliefs, TemplateConfig
 from topo_spn.models.template_data import WeightedRows, occurrence_rows, place_graph
 from topo_spn.spn.learning import fit
 from topo_spn.spn.model import SPN, LogWeights
@@ -58,9 +59,11 @@ class TemplateInference:
     Attributes:
         place_ids: [N] place ids.
         categories: the model's categories (columns of ``marginals``).
-        marginals: [N, C] ``P(category | evidence)``; observed places one-hot. With the
-            default ``mixing="prior"`` the average over the K partitions of each partition's
-            exact marginal; with ``"posterior"`` the instance SPN's exact marginal.
+        marginals: [N, C] ``P(category | evidence)``; observed places one-hot. By default
+            (``beliefs="map"``) the map-wide beliefs of loopy BP with the template SPNs as
+            factors (:mod:`topo_spn.models.map_beliefs`); with ``beliefs="partitions"``,
+            ``mixing="prior"`` averages the K partitions' own exact marginals and
+            ``"posterior"`` gives the instance SPN's exact marginal.
         mpe: [N] category index of each place in the MPE completion (thesis MPE: max-product
             over places and the SPN's hidden variables, partition included; observed places
             keep their category). Not necessarily the argmax of the marginals.
@@ -172,7 +175,7 @@ class TemplateModel:
                     num_vars=template.size,
                     num_states=len(categories),
                     seed=config.seed + i,
-                    **vars(config.spn),
+                    **config.spn.for_categories(len(categories)),
                 )
             )
             history[template.name] = fit(
@@ -195,6 +198,13 @@ class TemplateModel:
     def instance(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = DEFAULT_SEED) -> InstanceSPN:
         """The instance SPN of ``topo_map``'s structure with K = ``partitions`` (default: the
         config's). Cached by structure when ``seed`` is not None (same seed, same partitions)."""
+        return self._structure(topo_map, partitions, seed).instance
+
+    def map_bp(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = DEFAULT_SEED) -> MapBP:
+        """Loopy BP over the factors of the same K partitions as :meth:`instance` (cached alike)."""
+        return self._structure(topo_map, partitions, seed).map_bp(self)
+
+    def _structure(self, topo_map: TopoMap, partitions: int | None, seed: int | None) -> _Structure:
         k = self.config.partitions if partitions is None else partitions
         attempts = max(self.config.attempts or k, k)
         arrays = topo_map.arrays()
@@ -207,12 +217,12 @@ class TemplateModel:
                 return self._cache[key]
         graph = place_graph(topo_map)
         parts = partition_graph(graph, template_list(self.config.templates), k, np.random.default_rng(seed), attempts)
-        spn = InstanceSPN(parts, self.spns, self._weights, regions=graph.components())
+        structure = _Structure(parts, arrays.edges, InstanceSPN(parts, self.spns, self._weights, regions=graph.components()))
         if key is not None:
-            self._cache[key] = spn
+            self._cache[key] = structure
             while len(self._cache) > CACHE_SIZE:
                 self._cache.popitem(last=False)
-        return spn
+        return structure
 
     def clear_cache(self) -> None:
         """Forget the cached instance SPNs (e.g. after a run of one-off maps)."""
@@ -244,6 +254,7 @@ class TemplateModel:
         partitions: int | None = None,
         seed: int | None = DEFAULT_SEED,
         mixing: Mixing | None = None,
+        beliefs: Beliefs | None = None,
     ) -> TemplateInference:
         """Marginals, MPE completion, log-likelihood and novelty of ``topo_map``.
 
@@ -252,9 +263,10 @@ class TemplateModel:
         other rows are likelihoods. By default the map's categories clamp, soft evidence
         is used as likelihoods and placeholders / unlabelled places are inferred.
         ``seed`` fixes the partitions (None: fresh random partitions, not cached).
-        ``mixing``: "posterior" for the instance SPN's exact marginals, "prior" for the
-        average of the partitions' own marginals (see :meth:`InstanceSPN.query`); None:
-        the config's.
+        ``beliefs``: "map" for map-wide loopy BP beliefs, "partitions" for the instance SPN's
+        partitions mixed by ``mixing`` ("posterior": its exact marginals, "prior": the
+        average of the partitions' own marginals, see :meth:`InstanceSPN.query`). None: the
+        config's, except that giving ``mixing`` alone asks for "partitions".
         """
         category_permutation(tuple(topo_map.categories), self.categories)  # same category set?
         ids = topo_map.arrays().ids
@@ -267,9 +279,12 @@ class TemplateModel:
                 ids, self.categories, np.zeros((0, c)), np.zeros(0, dtype=np.int64), 0.0, math.nan, math.nan,
                 np.zeros(0), k,
             )
-        spn = self.instance(topo_map, k, seed)
+        structure = self._structure(topo_map, k, seed)
         lam_t = torch.from_numpy(lam).to(torch.float32)[None]
-        query, mpe = spn.answer(lam_t, mixing or self.config.mixing)
+        query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing)
+        if beliefs is None:
+            beliefs = "partitions" if mixing is not None else self.config.beliefs
+        marginals = query.marginals if beliefs == "partitions" else structure.map_bp(self).beliefs(lam_t).marginals
         log_likelihood = float(query.log_likelihood[0])
         count = int(informed.sum())
         per_place = log_likelihood / count if count else math.nan
@@ -277,7 +292,7 @@ class TemplateModel:
         return TemplateInference(
             place_ids=ids,
             categories=self.categories,
-            marginals=query.marginals[0].double().numpy(),
+            marginals=marginals[0].double().numpy(),
             mpe=mpe.assignment[0].numpy(),
             log_likelihood=log_likelihood,
             per_place_log_likelihood=per_place,
@@ -299,6 +314,22 @@ class TemplateModel:
         from topo_spn.models.template_file import load_template_model
 
         return load_template_model(path)
+
+
+@dataclass
+class _Structure:
+    """What depends only on a map's structure (and K, seed): its partitions, the instance SPN
+    and, built on first use, the loopy-BP factors over the same partitions."""
+
+    partitions: PartitionSet
+    edges: np.ndarray
+    instance: InstanceSPN
+    _map_bp: MapBP | None = None
+
+    def map_bp(self, model: TemplateModel) -> MapBP:
+        if self._map_bp is None:
+            self._map_bp = MapBP(self.partitions, self.edges, model.spns, model._weights, model.config.bp)
+        return self._map_bp
 
 
 def _checked_evidence(evidence: np.ndarray, n: int, c: int) -> np.ndarray:

@@ -28,6 +28,15 @@ def gumbel_argmax(log_scores: Tensor, dim: int, generator: torch.Generator | Non
     return argmax(log_scores + noise, dim)
 
 
+# Input mixture i of every variable starts peaked on state i mod S (weight ~e^2 / (e^2 + S - 1)).
+# Why: from near-uniform leaves, EM meets a saddle where the mixtures never tell rare states
+# apart. On COLD pair occurrences (Freiburg, 5 classes) it merged small and large offices
+# (P(1PO, 2PO) = .042 against an empirical .001) at any size from 5 to 12 mixtures; the
+# peaked start reaches a training log-likelihood of -1.836 per row instead of -1.955 and
+# separates them (docs/design.md, "Template SPNs").
+PEAK_LOGIT = 2.0
+
+
 def _init_logits(shape: tuple[int, ...], generator: torch.Generator) -> Tensor:
     return torch.randn(shape, generator=generator) * 0.5
 
@@ -43,7 +52,9 @@ class InputLayer(nn.Module):
         self, num_vars: int, num_inputs: int, num_states: int, factor_index: Tensor, generator: torch.Generator
     ) -> None:
         super().__init__()
-        self.logits = nn.Parameter(_init_logits((num_vars, num_inputs, num_states), generator))
+        logits = _init_logits((num_vars, num_inputs, num_states), generator)
+        logits[:, torch.arange(num_inputs), torch.arange(num_inputs) % num_states] += PEAK_LOGIT
+        self.logits = nn.Parameter(logits)
         self.register_buffer("factor_index", factor_index.clone(), persistent=False)
 
     def log_weights(self) -> Tensor:

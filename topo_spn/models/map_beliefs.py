@@ -1,0 +1,275 @@
+"""Map-wide beliefs: loopy belief propagation with the template SPNs as factors.
+
+The instance SPN (:mod:`topo_spn.models.instance_spn`) is a *mixture* over K partitions: in
+partition k a place sees only the other places of its own template occurrence, and
+averaging K such local views never lets context travel further than one template. A hidden
+place between a corridor and an office is then never called a doorway, while a pairwise MRF
+(a product over all edges) gets half of them. Here the K partitions are instead *multiplied*
+(a product of experts), and beliefs come from loopy BP on that product, so that evidence
+reaches every place through chains of overlapping occurrences (docs/design.md, "Map-wide
+beliefs").
+
+The model. Every occurrence g (template T, places x_g) of every partition is a factor
+
+    psi_g(x_g) = P_T(x_g) / prod_s q_{T,s}(x_{g,s})
+
+where ``q_{T,s}`` is the marginal of slot s under P_T: the ratio keeps only what the
+template says about the places' *dependence* (for a pair template it is the PMI potential
+P(a, b) / (P(a) P(b)) of the MRF baseline). The unary of a place is counted once, as the
+geometric mean over its K occurrences of their slot marginals, ``p_v = prod_g q^(1/K)``:
+
+    P(x | lam) ∝ prod_v lam_v(x_v) p_v(x_v) prod_g psi_g(x_g)^alpha,   alpha = strength / K
+
+With ``strength = 1`` this is the normalised geometric mean (log-linear pool) of the K
+partitions' own SPNs; larger values sharpen the dependencies, which each partition covers
+only partly (an edge lies inside a template in a fraction of the partitions).
+
+Messages. A factor's message to its slot s is exact, from its template SPN: with the
+incoming (cavity) messages as soft evidence ``lam_t = nu_t / q_{T,t}``, ``dS_T/dlam_s(c)``
+sums P_T over every completion with x_s = c, weighted by the other slots' messages (S_T is
+multilinear, so this does not depend on lam_s): one upward and backward pass of the
+template SPN gives every slot's message, for all occurrences of the template in one batch.
+Messages are raised to alpha (tempered, as in fractional BP), damped in log space and
+iterated in parallel until they change less than ``tolerance``. On a factor graph that is a
+tree, with alpha = 1, the beliefs are the exact marginals of the product (tested).
+One-place occurrences are constant ratio factors (psi = 1) and send nothing; their slot
+marginal enters p_v.
+
+The same machinery gives a leave-one-out score of a full labelling (all places clamped):
+each factor's message is then the exact conditional of its slot given the other slots, so
+``P(x_v | rest) ∝ p_v prod_g mu_g^alpha`` needs no iteration: a pseudo-likelihood that,
+unlike ``log S``, compares every place with all of its template contexts at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from topo_spn.graph.partition import PartitionSet
+from topo_spn.spn.model import SPN, LogWeights
+
+UNDAMPED_UPDATES = 8  # damping starts after this many updates without convergence
+LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passes underflow)
+
+
+@dataclass(frozen=True)
+class BPSettings:
+    """Loopy BP settings: ``strength`` (alpha x K, see the module docstring), at most
+    ``iterations`` parallel updates, the stopping ``tolerance`` on the largest change of a
+    log message, and the geometric ``damping`` of the messages (0: none), switched on only
+    after ``UNDAMPED_UPDATES`` updates without convergence.
+
+    Why damp only then: the tempered messages usually converge undamped in ~6 updates on
+    COLD-sized maps, three times faster than with damping 0.5 throughout; on a 1,024-place
+    building some messages oscillated undamped (135 updates); damped after the first 8
+    it converges in 11."""
+
+    strength: float = 2.0
+    iterations: int = 30
+    damping: float = 0.5
+    tolerance: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not (self.strength > 0 and np.isfinite(self.strength)):
+            raise ValueError(f"strength must be positive, got {self.strength!r}")
+        if not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ValueError(f"iterations must be a positive integer, got {self.iterations!r}")
+        if not 0 <= self.damping < 1:
+            raise ValueError(f"damping must be in [0, 1), got {self.damping!r}")
+        if not self.tolerance > 0:
+            raise ValueError(f"tolerance must be positive, got {self.tolerance!r}")
+
+
+@dataclass(frozen=True)
+class _Factors:
+    """All multi-place occurrences of one template: its SPN, gather index and slot marginals."""
+
+    spn: SPN
+    weights: LogWeights
+    index: Tensor  # long [n, |T|], PAD slots -> row num_places (a dummy row)
+    filled: Tensor  # bool [n, |T|]
+    alpha: Tensor  # [n, 1, 1] the exponent of each occurrence's messages
+    log_slot_marginals: Tensor  # [|T|, C] log q_{T,s}
+
+    def subset(self, keep: Tensor) -> _Factors:
+        """The occurrences where ``keep`` [n] is true."""
+        return replace(self, index=self.index[keep], filled=self.filled[keep], alpha=self.alpha[keep])
+
+    def messages(self, log_cavity: Tensor) -> Tensor:
+        """Normalised log factor-to-place messages [B, n, |T|, C] from log cavity messages of
+        the same shape (PAD slots are marginalised, whatever their cavity)."""
+        batch, n, size, c = log_cavity.shape
+        log_lam = log_cavity - self.log_slot_marginals
+        log_lam = log_lam - log_lam.amax(dim=3, keepdim=True)
+        lam = torch.where(self.filled[None, :, :, None], log_lam.exp(), torch.ones((), dtype=log_lam.dtype))
+        _, grad = self.spn.log_likelihood_and_grad(lam.reshape(batch * n, size, c), self.weights)
+        log_mu = grad.reshape(batch, n, size, c).clamp_min(1e-30).log() - self.log_slot_marginals
+        log_mu = log_mu - torch.logsumexp(log_mu, dim=3, keepdim=True)
+        return log_mu.clamp_min(LOG_FLOOR)
+
+
+@dataclass(frozen=True)
+class MapBeliefs:
+    """``marginals`` [B, N, C] (the BP beliefs; clamped places one-hot), ``log_cavity``
+    [B, N, C] each place's normalised log belief without its own evidence (what the rest of
+    the map says about it) and the number of ``iterations`` run."""
+
+    marginals: Tensor
+    log_cavity: Tensor
+    iterations: int
+
+
+class MapBP:
+    """Loopy BP over the factors of a map's K partitions (see the module docstring).
+
+    Built once per map structure, like :class:`~topo_spn.models.instance_spn.InstanceSPN`,
+    from the same partitions and template SPNs; queries take evidence ``lam`` [B, N, C].
+    """
+
+    def __init__(
+        self,
+        partitions: PartitionSet,
+        edges: np.ndarray,
+        spns: Mapping[str, SPN],
+        weights: Mapping[str, LogWeights] | None = None,
+        settings: BPSettings | None = None,
+    ) -> None:
+        self.settings = settings or BPSettings()
+        self.num_places = n = partitions.num_places
+        k = partitions.num_partitions
+        alphas = _edge_normalised_exponents(partitions, np.asarray(edges, dtype=np.int64).reshape(-1, 2), self.settings.strength)
+        num_states = next(iter(spns.values())).num_states
+        dtype = next(iter(spns.values())).dtype
+        log_unary = torch.zeros(n + 1, num_states, dtype=dtype)
+        factors = []
+        for occ, alpha in zip(partitions.occurrences, alphas):
+            if len(occ) == 0:
+                continue
+            spn = spns[occ.template.name]
+            w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
+            log_q = _log_slot_marginals(spn, w)
+            places = torch.from_numpy(occ.places.copy())
+            filled = places >= 0
+            index = torch.where(filled, places, n)
+            contrib = torch.where(filled[..., None], log_q[None].expand(len(occ), -1, -1), torch.zeros((), dtype=dtype))
+            log_unary.index_add_(0, index.flatten(), contrib.flatten(0, 1) / k)
+            if occ.template.size > 1:
+                alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
+                factors.append(_Factors(spn, w, index, filled, alpha_t, log_q))
+        self.log_unary = log_unary[:n]
+        self._factors = tuple(factors)
+
+    def beliefs(self, lam: Tensor) -> MapBeliefs:
+        """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of
+        ones are unknown, others likelihoods).
+
+        Factors whose places are all clamped (in every batch row) are skipped: their
+        messages reach only clamped places, whose beliefs they cannot change. So a mostly
+        observed map costs its unknown places' factors, not all K partitions; ``log_cavity``
+        is then exact only for places that are not clamped.
+        """
+        clamped = ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)  # [B, N]
+        return self._propagate(lam, clamped.all(dim=0), self.settings.iterations)
+
+    def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
+        """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
+        out). With every other place of a factor labelled, its message is the exact
+        conditional of the slot, so one pass over every factor suffices; unlabelled places
+        are marginalised by their prior in that one pass."""
+        c = self.log_unary.shape[1]
+        known = labels >= 0
+        lam = torch.where(known[..., None], torch.nn.functional.one_hot(labels.clamp_min(0), c).to(self.log_unary.dtype), 1.0)
+        cavity = self._propagate(lam, torch.zeros(self.num_places, dtype=torch.bool), 1).log_cavity
+        value = cavity.gather(2, labels.clamp_min(0)[..., None])[..., 0]
+        return torch.where(known, value, torch.nan)
+
+    def _propagate(self, lam: Tensor, skip: Tensor, limit: int) -> MapBeliefs:
+        """Parallel message updates until the largest change is below the tolerance (at most
+        ``limit``), over the factors with a place not in ``skip`` [N]."""
+        if lam.dim() != 3 or lam.shape[1] != self.num_places:
+            raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
+        s = self.settings
+        batch, n, c = lam.shape
+        with torch.no_grad():
+            log_lam = lam.to(self.log_unary.dtype).log()
+        log_prior = torch.cat([log_lam + self.log_unary, torch.zeros(batch, 1, c, dtype=log_lam.dtype)], dim=1)
+        skip_padded = torch.cat([skip, torch.ones(1, dtype=torch.bool)])
+        factors = [f.subset(~skip_padded[f.index].all(dim=1)) for f in self._factors]
+        factors = [f for f in factors if f.index.shape[0]]
+        log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
+        iterations, damping = 0, 0.0
+        while iterations < limit:
+            total = _total(log_prior, factors, log_mu)
+            change = 0.0
+            for i, f in enumerate(factors):
+                new = f.messages(total[:, f.index] - f.alpha * log_mu[i])
+                if damping:
+                    new = damping * log_mu[i] + (1 - damping) * new
+                    new = new - torch.logsumexp(new, dim=3, keepdim=True)
+                change = max(change, float((new - log_mu[i]).abs().amax()))
+                log_mu[i] = new
+            iterations += 1
+            if change < s.tolerance:
+                break
+            if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
+                damping = s.damping
+        incoming = _total(torch.zeros_like(log_prior), factors, log_mu)[:, :n] + self.log_unary
+        log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
+        marginals = torch.softmax(log_lam + incoming, dim=2)
+        return MapBeliefs(marginals, log_cavity, iterations)
+
+
+
+def _total(log_prior: Tensor, factors: list[_Factors], log_mu: list[Tensor]) -> Tensor:
+    """[B, N + 1, C] log prior plus alpha x every incoming log message (row N: PAD)."""
+    total = log_prior.clone()
+    for f, mu in zip(factors, log_mu):
+        total.index_add_(1, f.index.flatten(), (f.alpha * mu).flatten(1, 2))
+    return total
+
+
+def _log_slot_marginals(spn: SPN, weights: LogWeights) -> Tensor:
+    """[|T|, C] log marginal of every slot under the template SPN (no evidence)."""
+    ones = torch.ones(1, spn.num_vars, spn.num_states, dtype=spn.dtype)
+    _, grad = spn.log_likelihood_and_grad(ones, weights)
+    q = grad[0] / grad[0].sum(dim=1, keepdim=True)
+    return q.clamp_min(1e-30).log()
+
+
+def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, strength: float) -> list[np.ndarray]:
+    """Per template group, [n] exponent of each occurrence: ``strength`` x the mean over the
+    map edges inside the occurrence of 1 / (the number of occurrences, over all K
+    partitions, that hold that edge).
+
+    Why: an edge lies inside a template in only some partitions (doorway edges, between
+    templates, less often than corridor edges). Weighting each occurrence by how often its
+    edges are covered counts every covered edge about once over the whole product, as the
+    pairwise MRF counts each of its edges once, instead of favouring the often-covered ones.
+    """
+    n = partitions.num_places
+    edge_keys = np.unique(np.minimum(edges[:, 0], edges[:, 1]) * (n + 1) + np.maximum(edges[:, 0], edges[:, 1]))
+    inside = []  # per group: (occurrence index [m], edge index [m]) of the edges inside occurrences
+    for occ in partitions.occurrences:
+        size = occ.places.shape[1]
+        a, b = np.triu_indices(size, k=1)
+        u, v = occ.places[:, a], occ.places[:, b]
+        keys = np.minimum(u, v) * (n + 1) + np.maximum(u, v)
+        pos = np.clip(np.searchsorted(edge_keys, keys), 0, max(edge_keys.size - 1, 0))
+        hit = (u >= 0) & (v >= 0) & (edge_keys.size > 0)
+        hit &= edge_keys[pos] == keys if edge_keys.size else hit
+        rows = np.broadcast_to(np.arange(len(occ))[:, None], keys.shape)
+        inside.append((rows[hit], pos[hit]))
+    coverage = np.zeros(edge_keys.size)
+    for _, edge in inside:
+        coverage += np.bincount(edge, minlength=edge_keys.size)
+    exponents = []
+    for occ, (rows, edge) in zip(partitions.occurrences, inside):
+        total = np.bincount(rows, weights=1.0 / coverage[edge], minlength=len(occ))
+        count = np.bincount(rows, minlength=len(occ))
+        exponents.append(strength * total / np.maximum(count, 1))
+    return exponents
