@@ -19,7 +19,9 @@ model:
   # partitions = the instance SPN's own marginals, mixed as `mixing` says.
   beliefs: map
   bp:
-    strength: 2.0            # message exponent x K; chosen on cross-building splits (1-4)
+    strength: 1.0            # message exponent: 1 = every covered map edge counted once
+    clamped_strength: 3.0    # ... up to 3x for a factor whose places are all observed
+                             # (both chosen on cross-building splits, see BPSettings)
     iterations: 30           # parallel updates at most (COLD maps converge in ~6)
     damping: 0.5             # applied once the messages stop converging (see BPSettings)
     tolerance: 0.001         # stop when no log message changes more

@@ -200,3 +200,27 @@ def test_eval_command_rejects_unknown_data_settings(tmp_path: Path, capsys) -> N
         main(["eval", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert all(name in help_text for name in DATA_SETTINGS) and ",".join(DEFAULT_DATA_SETTINGS) in help_text
+
+
+def test_neighbour_set_oracle_takes_the_majority_class_of_each_neighbour_set() -> None:
+    """A chain CR-CR-DW-CR-CR-DW-1PO: the doorway between two corridor places shares its
+    neighbour set {CR} with a corridor place and loses the tie; the one next to the office
+    has a set of its own."""
+    from topo_spn.evaluation.ceiling import neighbour_set_oracle
+    from topo_spn.evaluation.data import EvalMap
+    from topo_spn.graph.topo_map import Place, TopoMap
+
+    categories = ("DW", "CR", "1PO")
+    classes = ["CR", "CR", "DW", "CR", "CR", "DW", "1PO"]  # chain: 0-1-2-3-4-5-6
+    topo_map = TopoMap(categories)
+    for i, name in enumerate(classes):
+        topo_map.add_place(Place(i, float(i), 0.0, category=name))
+    for i in range(len(classes) - 1):
+        topo_map.add_edge(i, i + 1, 1.0)
+    truth = np.array([categories.index(c) for c in classes])
+    m = EvalMap("chain", "B", "1", topo_map, truth, np.arange(len(classes)))
+    accuracy = neighbour_set_oracle([m])
+    # keys: 0 {CR}, 1 {CR, DW}, 2 {CR}, 3 {CR, DW}, 4 {CR, DW}, 5 {CR, 1PO}, 6 {DW}
+    # {CR}: CR, DW -> a tie, the first seen (CR) wins; {CR, DW}: CR x3 -> CR
+    assert accuracy.per_class["CR"] == 1.0 and accuracy.per_class["1PO"] == 1.0
+    assert accuracy.per_class["DW"] == 0.5  # place 5 ({CR, 1PO}) is right, place 2 ({CR}) is not

@@ -124,6 +124,8 @@ def test_run_evaluation_and_report(synthetic_maps, tmp_path: Path) -> None:
     text = format_report(report)
     assert "thesis4 | cross-building | random_mask" in text and "novelty AUROC" in text and "pairwise MRF" in text
     assert "thesis4 | cross-building | graphspn_noisy 6 corrupted" in text
+    assert "neighbour-set oracle" in text and set(report.ceilings) == {"Stockholm", "Freiburg"}
+    assert all(0.0 <= c["overall"] <= 1.0 for c in report.ceilings.values())
     write_json([report], tmp_path / "report.json")
     data = json.loads((tmp_path / "report.json").read_text())
     assert set(data) == {"thesis4"} and set(data["thesis4"]["folds"]) == {"Freiburg->Stockholm", "Stockholm->Freiburg"}

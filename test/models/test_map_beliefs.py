@@ -101,7 +101,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
     lam = torch.ones(1, 5, C, dtype=torch.float64)
     lam[0, 0] = torch.tensor([0.0, 1.0, 0.0])  # clamped
     lam[0, 3] = torch.tensor([0.2, 0.5, 0.9])  # soft evidence
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, tolerance=1e-10, iterations=100))
+    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, tolerance=1e-10, iterations=100))
     result = bp.beliefs(lam)
     weighted = joint.copy()
     for v in range(5):
@@ -117,7 +117,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
 def test_pseudo_likelihood_is_the_exact_conditional_on_a_tree(tree) -> None:
     parts, edges, spns, joint = tree
     x = (2, 0, 1, 1, 0)
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0))
+    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0))
     value = bp.pseudo_log_likelihood(torch.tensor([x]))
     for v in range(5):
         index = list(x)
@@ -193,3 +193,11 @@ def test_fully_clamped_factors_are_skipped_without_changing_beliefs() -> None:
 def test_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError):
         BPSettings(**bad)
+
+
+def test_exponents_grow_with_the_share_of_clamped_places(tree) -> None:
+    parts, edges, spns, _ = tree
+    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=3.0))
+    three = next(f for f in bp._factors if f.index.shape[1] == 3)  # places 0, 1, 2
+    clamped = torch.tensor([[False] * 6, [True, False, False, False, False, False], [True, True, True, False, False, False]])
+    np.testing.assert_allclose(three.exponents(clamped, 3.0).flatten().numpy(), [1.0, 1.0 + 2.0 / 3.0, 3.0])

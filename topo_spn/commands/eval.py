@@ -4,7 +4,7 @@ For every data setting (``--data``: the category set, unknown places dropped or 
 maps or their largest component) and every fold of the chosen split groups
 (cross-building: Stockholm <-> Freiburg; floors: each Stockholm floor held out), trains the
 template model and the baselines on the fold's training maps and runs the protocols of
-DESIGN.md §8 on its test maps; prints one table per (data setting, group, protocol) and
+docs/design.md §8 on its test maps; prints one table per (data setting, group, protocol) and
 optionally writes everything as JSON, one section per data setting.
 """
 

@@ -1,4 +1,4 @@
-"""Sequences as rosbag2 bags (DESIGN.md §7), read and written with ``rosbags`` (no ROS needed).
+"""Sequences as rosbag2 bags (docs/design.md §7), read and written with ``rosbags`` (no ROS needed).
 
 A sequence bag holds:
 

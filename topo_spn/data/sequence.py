@@ -1,4 +1,4 @@
-"""A recorded sequence: what one rosbag2 training/evaluation bag holds (DESIGN.md §7).
+"""A recorded sequence: what one rosbag2 training/evaluation bag holds (docs/design.md §7).
 
 The same dataclass comes out of the COLD importer, the synthetic floor generator and the
 bag reader, so everything downstream (training, evaluation, the demo) sees one shape.

@@ -1,4 +1,4 @@
-"""Query protocols (DESIGN.md §8): what is hidden or corrupted, and which places are scored.
+"""Query protocols (docs/design.md §8): what is hidden or corrupted, and which places are scored.
 
 Each protocol turns one labelled map into a batch of evidence ``lam`` [B, N, C] over its
 structure and a mask ``scored`` [B, N] of the places whose predictions count:

@@ -38,6 +38,12 @@ def format_report(report: EvaluationReport) -> str:
             for method in results[novelty_keys[0]]:
                 lines.append(f"{method:22s} " + " ".join(f"{_cell(results[k][method]['auroc']):>10s}" for k in novelty_keys))
             lines.append(f"{'(maps)':22s} " + " ".join(f"{next(iter(results[k].values()))['maps']:>10d}" for k in novelty_keys))
+    if report.ceilings:
+        lines.append(f"\n{report.data or 'maps'} | neighbour-set oracle (in-sample ceiling of decisions from the neighbours' classes)")
+        lines.append(f"{'building':22s} {'overall':>7s} {'macro':>7s} " + " ".join(f"{c:>7s}" for c in report.categories))
+    for building, acc in report.ceilings.items():
+        cells = [_cell(acc["overall"]), _cell(acc["macro"])] + [_cell(acc["per_class"][c]) for c in report.categories]
+        lines.append(f"{building:22s} " + " ".join(f"{c:>7s}" for c in cells))
     return "\n".join(lines).lstrip("\n")
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from topo_spn.evaluation.ceiling import neighbour_set_oracle
 from topo_spn.evaluation.data import DataSetting, EvalMap
 from topo_spn.evaluation.methods import BaselineMethod, PlaceMethod, TemplateMethod
 from topo_spn.evaluation.metrics import Accuracy, auroc
@@ -98,7 +99,8 @@ class Outcomes:
 class EvaluationReport:
     """The outcome of one data setting: ``groups`` / ``folds`` hold
     {query key: {method: metrics}} per split group / fold; ``data`` names the data setting
-    ("" for maps given without one)."""
+    ("" for maps given without one); ``ceilings`` the neighbour-set oracle's accuracy per
+    building (:mod:`topo_spn.evaluation.ceiling`)."""
 
     categories: tuple[str, ...]
     settings: dict
@@ -106,10 +108,12 @@ class EvaluationReport:
     folds: dict[str, dict[str, dict[str, dict]]]
     training: dict[str, dict]
     data: str = ""
+    ceilings: dict[str, dict] = field(default_factory=dict)  # per building: neighbour-set oracle accuracy
 
     def to_json(self) -> dict:
         return {
             "data": self.data,
+            "ceilings": self.ceilings,
             "categories": list(self.categories),
             "settings": self.settings,
             "groups": self.groups,
@@ -253,6 +257,7 @@ def run_evaluation(
         folds=folds,
         training=history,
         data="" if data is None else data.name,
+        ceilings={b: neighbour_set_oracle([m for m in maps if m.building == b]).to_dict() for b in sorted({m.building for m in maps})},
     )
 
 

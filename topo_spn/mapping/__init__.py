@@ -1,5 +1,5 @@
 """Topological mapping: P(E|G) potentials, placeholder selection, affordance edges and the
-incremental mapper (thesis §3.2-3.3; DESIGN.md §5). No ROS imports: ``topo_spn.ros`` wraps it."""
+incremental mapper (thesis §3.2-3.3; docs/design.md §5). No ROS imports: ``topo_spn.ros`` wraps it."""
 
 from topo_spn.mapping.changes import MapUpdate
 from topo_spn.mapping.config import MapperConfig

@@ -1,4 +1,4 @@
-"""The incremental topological mapper (thesis §3.2-3.3, DASH; DESIGN.md §5), without ROS.
+"""The incremental topological mapper (thesis §3.2-3.3, DASH; docs/design.md §5), without ROS.
 
 Each :meth:`TopologicalMapper.update` takes the latest occupancy grid (or a patch of it)
 and the robot pose, and works only in a window around the robot:

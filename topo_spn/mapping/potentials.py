@@ -1,4 +1,4 @@
-r"""The potentials of P(E|G) (thesis §3.3, eq. p_eg; DESIGN.md §5).
+r"""The potentials of P(E|G) (thesis §3.3, eq. p_eg; docs/design.md §5).
 
     P(E | G) = 1/Z  Π_i φ_I(E_i) φ_N(E_i, ℰ)
 

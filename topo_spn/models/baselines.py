@@ -1,4 +1,4 @@
-"""Baselines the template method is measured against (DESIGN.md §8).
+"""Baselines the template method is measured against (docs/design.md §8).
 
 * :class:`Majority`: the class prior alone (the most frequent class, tempered by evidence).
 * :class:`NeighbourVote`: each place takes the classes of its neighbours, iterated so that

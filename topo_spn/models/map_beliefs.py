@@ -18,11 +18,24 @@ template says about the places' *dependence* (for a pair template it is the PMI 
 P(a, b) / (P(a) P(b)) of the MRF baseline). The unary of a place is counted once, as the
 geometric mean over its K occurrences of their slot marginals, ``p_v = prod_g q^(1/K)``:
 
-    P(x | lam) ∝ prod_v lam_v(x_v) p_v(x_v) prod_g psi_g(x_g)^alpha,   alpha = strength / K
+    P(x | lam) ∝ prod_v lam_v(x_v) p_v(x_v) prod_g psi_g(x_g)^alpha_g
 
-With ``strength = 1`` this is the normalised geometric mean (log-linear pool) of the K
-partitions' own SPNs; larger values sharpen the dependencies, which each partition covers
-only partly (an edge lies inside a template in a fraction of the partitions).
+An edge of the map lies inside a template in only some of the K partitions (doorway edges,
+between templates, less often than corridor edges), so ``alpha_g`` is ``strength`` times the
+mean over g's map edges of 1 / (the number of occurrences holding that edge): with
+``strength = 1`` every covered edge counts about once over the whole product, as the MRF
+counts each of its edges once.
+
+How much an occurrence's context counts also depends on what is known there. Where its
+other places are observed, its message is an exact conditional that no loop of uncertain
+beliefs feeds back into; where they carry soft evidence, the same context reaches a place
+through many overlapping occurrences and loops, and counting it more over-rules good local
+evidence. So ``alpha_g`` grows linearly with the share of g's places that are clamped, up
+to ``clamped_strength`` times. Measured on cross-building splits (every third COLD map,
+5 classes with UN kept; strength 1): 20 % hidden, macro accuracy .809 / .836 / .847 for
+clamped strengths 1 / 2 / 3 (Freiburg -> Stockholm; the MRF .829), while a uniform
+strength of 2 that also helps the hidden places costs .936 -> .898 macro at GraphSPN's noise
+level 2, where every place has soft evidence (the MRF .916).
 
 Messages. A factor's message to its slot s is exact, from its template SPN: with the
 incoming (cavity) messages as soft evidence ``lam_t = nu_t / q_{T,t}``, ``dS_T/dlam_s(c)``
@@ -59,7 +72,8 @@ LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passe
 
 @dataclass(frozen=True)
 class BPSettings:
-    """Loopy BP settings: ``strength`` (alpha x K, see the module docstring), at most
+    """Loopy BP settings: ``strength`` and ``clamped_strength`` of the message exponents (see
+    the module docstring), at most
     ``iterations`` parallel updates, the stopping ``tolerance`` on the largest change of a
     log message, and the geometric ``damping`` of the messages (0: none), switched on only
     after ``UNDAMPED_UPDATES`` updates without convergence.
@@ -69,14 +83,17 @@ class BPSettings:
     building some messages oscillated undamped (135 updates); damped after the first 8
     it converges in 11."""
 
-    strength: float = 2.0
+    strength: float = 1.0
+    clamped_strength: float = 3.0
     iterations: int = 30
     damping: float = 0.5
     tolerance: float = 1e-3
 
     def __post_init__(self) -> None:
-        if not (self.strength > 0 and np.isfinite(self.strength)):
-            raise ValueError(f"strength must be positive, got {self.strength!r}")
+        for name in ("strength", "clamped_strength"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and np.isfinite(value)):
+                raise ValueError(f"{name} must be positive, got {value!r}")
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise ValueError(f"iterations must be a positive integer, got {self.iterations!r}")
         if not 0 <= self.damping < 1:
@@ -99,6 +116,13 @@ class _Factors:
     def subset(self, keep: Tensor) -> _Factors:
         """The occurrences where ``keep`` [n] is true."""
         return replace(self, index=self.index[keep], filled=self.filled[keep], alpha=self.alpha[keep])
+
+    def exponents(self, clamped: Tensor, clamped_strength: float) -> Tensor:
+        """[B, n, 1, 1] message exponents under ``clamped`` [B, N + 1]: ``alpha`` scaled from 1
+        (no other place observed) up to ``clamped_strength`` (all observed) by the share of
+        the occurrence's filled slots whose places are clamped."""
+        share = (clamped[:, self.index] & self.filled).sum(dim=2) / self.filled.sum(dim=1)  # [B, n]
+        return self.alpha[None] * (1 + (clamped_strength - 1) * share.to(self.alpha.dtype))[..., None, None]
 
     def messages(self, log_cavity: Tensor) -> Tensor:
         """Normalised log factor-to-place messages [B, n, |T|, C] from log cavity messages of
@@ -173,8 +197,7 @@ class MapBP:
         observed map costs its unknown places' factors, not all K partitions; ``log_cavity``
         is then exact only for places that are not clamped.
         """
-        clamped = ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)  # [B, N]
-        return self._propagate(lam, clamped.all(dim=0), self.settings.iterations)
+        return self._propagate(lam, _clamped(lam).all(dim=0), self.settings.iterations)
 
     def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
         """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
@@ -201,36 +224,52 @@ class MapBP:
         skip_padded = torch.cat([skip, torch.ones(1, dtype=torch.bool)])
         factors = [f.subset(~skip_padded[f.index].all(dim=1)) for f in self._factors]
         factors = [f for f in factors if f.index.shape[0]]
+        clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
+        exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
         log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
+        active = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in factors]
         iterations, damping = 0, 0.0
         while iterations < limit:
-            total = _total(log_prior, factors, log_mu)
-            change = 0.0
+            total = _total(log_prior, factors, exponents, log_mu)
+            moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
             for i, f in enumerate(factors):
-                new = f.messages(total[:, f.index] - f.alpha * log_mu[i])
+                if not bool(active[i].any()):
+                    continue
+                part = f.subset(active[i])
+                old = log_mu[i][:, active[i]]
+                new = part.messages(total[:, part.index] - exponents[i][:, active[i]] * old)
                 if damping:
-                    new = damping * log_mu[i] + (1 - damping) * new
+                    new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
-                change = max(change, float((new - log_mu[i]).abs().amax()))
-                log_mu[i] = new
+                changed = (new - old).abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
+                log_mu[i][:, active[i]] = new
+                moved[part.index[changed].flatten()] = True
             iterations += 1
-            if change < s.tolerance:
+            moved[n] = False
+            if not bool(moved.any()):
                 break
+            # a factor none of whose places moved would send the same messages again
+            active = [moved[f.index].any(dim=1) for f in factors]
             if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
                 damping = s.damping
-        incoming = _total(torch.zeros_like(log_prior), factors, log_mu)[:, :n] + self.log_unary
+        incoming = _total(torch.zeros_like(log_prior), factors, exponents, log_mu)[:, :n] + self.log_unary
         log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
         marginals = torch.softmax(log_lam + incoming, dim=2)
         return MapBeliefs(marginals, log_cavity, iterations)
 
 
 
-def _total(log_prior: Tensor, factors: list[_Factors], log_mu: list[Tensor]) -> Tensor:
-    """[B, N + 1, C] log prior plus alpha x every incoming log message (row N: PAD)."""
+def _total(log_prior: Tensor, factors: list[_Factors], exponents: list[Tensor], log_mu: list[Tensor]) -> Tensor:
+    """[B, N + 1, C] log prior plus every incoming log message times its exponent (row N: PAD)."""
     total = log_prior.clone()
-    for f, mu in zip(factors, log_mu):
-        total.index_add_(1, f.index.flatten(), (f.alpha * mu).flatten(1, 2))
+    for f, alpha, mu in zip(factors, exponents, log_mu):
+        total.index_add_(1, f.index.flatten(), (alpha * mu).flatten(1, 2))
     return total
+
+
+def _clamped(lam: Tensor) -> Tensor:
+    """[B, N] whether each place's evidence is one-hot (an observed category)."""
+    return ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)
 
 
 def _log_slot_marginals(spn: SPN, weights: LogWeights) -> Tensor:

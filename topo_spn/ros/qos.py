@@ -1,4 +1,4 @@
-"""QoS profiles of topo_spn's topics (DESIGN.md §6).
+"""QoS profiles of topo_spn's topics (docs/design.md §6).
 
 Map-like topics are latched like map_server's /map (REP-2003): KeepLast(1), reliable,
 transient-local, so a late subscriber gets the newest map at once. Streams (poses) use a
