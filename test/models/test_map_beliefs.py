@@ -101,7 +101,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
     lam = torch.ones(1, 5, C, dtype=torch.float64)
     lam[0, 0] = torch.tensor([0.0, 1.0, 0.0])  # clamped
     lam[0, 3] = torch.tensor([0.2, 0.5, 0.9])  # soft evidence
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, tolerance=1e-10, iterations=100))
+    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0, tolerance=1e-10, iterations=100))
     result = bp.beliefs(lam)
     weighted = joint.copy()
     for v in range(5):
@@ -117,7 +117,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
 def test_pseudo_likelihood_is_the_exact_conditional_on_a_tree(tree) -> None:
     parts, edges, spns, joint = tree
     x = (2, 0, 1, 1, 0)
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0))
+    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0))
     value = bp.pseudo_log_likelihood(torch.tensor([x]))
     for v in range(5):
         index = list(x)
@@ -201,3 +201,18 @@ def test_exponents_grow_with_the_share_of_clamped_places(tree) -> None:
     three = next(f for f in bp._factors if f.index.shape[1] == 3)  # places 0, 1, 2
     clamped = torch.tensor([[False] * 6, [True, False, False, False, False, False], [True, True, True, False, False, False]])
     np.testing.assert_allclose(three.exponents(clamped, 3.0).flatten().numpy(), [1.0, 1.0 + 2.0 / 3.0, 3.0])
+
+
+def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) -> None:
+    """Class 2 gets no slot mass at all: without a floor its belief is zero whatever the
+    evidence; with a floor f its unary is (1 - C f) p + f."""
+    parts, edges, spns, _ = tree
+    unseen = {name: torch.log(torch.tensor([[0.5, 0.5, 1e-30]] * spn.num_vars, dtype=torch.float64)) for name, spn in spns.items()}
+    lam = torch.ones(1, 5, C, dtype=torch.float64)
+    lam[0, 4] = torch.tensor([0.01, 0.01, 0.98])  # the evidence says class 2
+    for floor, possible in ((0.0, False), (0.01, True)):
+        bp = MapBP(parts, edges, spns, settings=BPSettings(unary_floor=floor), slot_marginals=unseen)
+        np.testing.assert_allclose(bp.log_unary.exp()[:, 2].numpy(), floor, atol=1e-12)
+        assert (float(bp.beliefs(lam).marginals[0, 4, 2]) > 0.1) == possible
+    with pytest.raises(ValueError, match="unary_floor"):
+        MapBP(parts, edges, spns, settings=BPSettings(unary_floor=0.4))

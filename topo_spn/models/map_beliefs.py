@@ -16,7 +16,9 @@ The model. Every occurrence g (template T, places x_g) of every partition is a f
 where ``q_{T,s}`` is the marginal of slot s under P_T: the ratio keeps only what the
 template says about the places' *dependence* (for a pair template it is the PMI potential
 P(a, b) / (P(a) P(b)) of the MRF baseline). The unary of a place is counted once, as the
-geometric mean over its K occurrences of their slot marginals, ``p_v = prod_g q^(1/K)``:
+geometric mean over its K occurrences of their slot marginals, ``p_v = prod_g q^(1/K)``,
+mixed with ``unary_floor`` per class so that a class the training maps never had (Freiburg
+has no lab and no meeting room) stays possible where the evidence says so:
 
     P(x | lam) ∝ prod_v lam_v(x_v) p_v(x_v) prod_g psi_g(x_g)^alpha_g
 
@@ -72,8 +74,8 @@ LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passe
 
 @dataclass(frozen=True)
 class BPSettings:
-    """Loopy BP settings: ``strength`` and ``clamped_strength`` of the message exponents (see
-    the module docstring), at most
+    """Loopy BP settings: ``strength`` and ``clamped_strength`` of the message exponents and
+    the ``unary_floor`` of every class's prior (see the module docstring), at most
     ``iterations`` parallel updates, the stopping ``tolerance`` on the largest change of a
     log message, and the geometric ``damping`` of the messages (0: none), switched on only
     after ``UNDAMPED_UPDATES`` updates without convergence.
@@ -81,15 +83,24 @@ class BPSettings:
     Why damp only then: the tempered messages usually converge undamped in ~6 updates on
     COLD-sized maps, three times faster than with damping 0.5 throughout; on a 1,024-place
     building some messages oscillated undamped (135 updates); damped after the first 8
-    it converges in 11."""
+    it converges in 11.
+
+    Why a unary floor of .01: trained on Freiburg, the template SPNs give a lab or meeting
+    room a prior near 1e-7, which no evidence overcomes; on Stockholm's maps under GraphSPN's
+    level-1 noise (cold10, every fourth map) accuracy was .834 with no floor, .838 / .884 /
+    .953 with floors 1e-4 / 1e-3 / 1e-2 (the MRF, whose Laplace counts do the same, .967),
+    while level 4, 20 % hidden and the 5-class maps moved by at most .01."""
 
     strength: float = 1.0
     clamped_strength: float = 3.0
+    unary_floor: float = 0.01
     iterations: int = 30
     damping: float = 0.5
     tolerance: float = 1e-3
 
     def __post_init__(self) -> None:
+        if not 0 <= self.unary_floor < 1:
+            raise ValueError(f"unary_floor must be in [0, 1), got {self.unary_floor!r}")
         for name in ("strength", "clamped_strength"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and np.isfinite(value)):
@@ -162,6 +173,7 @@ class MapBP:
         spns: Mapping[str, SPN],
         weights: Mapping[str, LogWeights] | None = None,
         settings: BPSettings | None = None,
+        slot_marginals: Mapping[str, Tensor] | None = None,
     ) -> None:
         self.settings = settings or BPSettings()
         self.num_places = n = partitions.num_places
@@ -176,7 +188,7 @@ class MapBP:
                 continue
             spn = spns[occ.template.name]
             w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
-            log_q = _log_slot_marginals(spn, w)
+            log_q = slot_marginals[occ.template.name] if slot_marginals is not None else log_slot_marginals(spn, w)
             places = torch.from_numpy(occ.places.copy())
             filled = places >= 0
             index = torch.where(filled, places, n)
@@ -185,7 +197,10 @@ class MapBP:
             if occ.template.size > 1:
                 alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
                 factors.append(_Factors(spn, w, index, filled, alpha_t, log_q))
-        self.log_unary = log_unary[:n]
+        floor = self.settings.unary_floor
+        if floor * num_states >= 1:
+            raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
+        self.log_unary = torch.log(torch.softmax(log_unary[:n], dim=1) * (1 - num_states * floor) + floor)
         self._factors = tuple(factors)
 
     def beliefs(self, lam: Tensor) -> MapBeliefs:
@@ -272,8 +287,9 @@ def _clamped(lam: Tensor) -> Tensor:
     return ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)
 
 
-def _log_slot_marginals(spn: SPN, weights: LogWeights) -> Tensor:
-    """[|T|, C] log marginal of every slot under the template SPN (no evidence)."""
+def log_slot_marginals(spn: SPN, weights: LogWeights) -> Tensor:
+    """[|T|, C] log marginal of every slot under the template SPN (no evidence): the same
+    for every map, so a model computes it once and passes it to :class:`MapBP`."""
     ones = torch.ones(1, spn.num_vars, spn.num_states, dtype=spn.dtype)
     _, grad = spn.log_likelihood_and_grad(ones, weights)
     q = grad[0] / grad[0].sum(dim=1, keepdim=True)

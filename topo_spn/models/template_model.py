@@ -30,7 +30,7 @@ from topo_spn.graph.partition import PartitionSet, partition_graph
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.instance_spn import InstanceSPN, Mixing
-from topo_spn.models.map_beliefs import MapBP
+from topo_spn.models.map_beliefs import MapBP, log_slot_marginals
 from topo_spn.models.map_evidence import (
     category_permutation,
     informed_places,
@@ -101,6 +101,7 @@ class TemplateModel:
     category_set: str = ""
     history: dict[str, list[float]] = field(default_factory=dict)
     _weights: dict[str, LogWeights] = field(default_factory=dict, init=False, repr=False)
+    _slot_marginals: dict[str, torch.Tensor] = field(default_factory=dict, init=False, repr=False)
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -108,6 +109,7 @@ class TemplateModel:
         for spn in self.spns.values():
             spn.eval()
         self._weights = {name: spn.frozen_log_weights() for name, spn in self.spns.items()}
+        self._slot_marginals = {name: log_slot_marginals(spn, self._weights[name]) for name, spn in self.spns.items()}
         missing = [t for t in self.config.templates if t not in self.spns]
         if missing:
             raise TemplateModelError(f"no SPN for template(s) {missing}")
@@ -328,7 +330,9 @@ class _Structure:
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
-            self._map_bp = MapBP(self.partitions, self.edges, model.spns, model._weights, model.config.bp)
+            self._map_bp = MapBP(
+                self.partitions, self.edges, model.spns, model._weights, model.config.bp, model._slot_marginals
+            )
         return self._map_bp
 
 
