@@ -184,7 +184,7 @@ def test_fully_clamped_factors_are_skipped_without_changing_beliefs() -> None:
     lam = torch.nn.functional.one_hot(torch.tensor([[0, 1, 2, 0, 1, 2]]), C).double()
     lam[0, 4] = 1.0  # one unknown place
     skipped = bp.beliefs(lam).marginals
-    everything = bp._propagate(lam, torch.zeros(6, dtype=torch.bool), 200).marginals
+    everything = bp._propagate(lam, 200, skip_clamped=False).marginals
     torch.testing.assert_close(skipped, everything, atol=1e-9, rtol=0)
     torch.testing.assert_close(skipped[0, [0, 1, 2, 3, 5]], lam[0, [0, 1, 2, 3, 5]])
 

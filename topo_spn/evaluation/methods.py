@@ -27,6 +27,7 @@ CHUNK = 32  # evidence rows per instance-SPN call (bounds memory on big maps)
 class PlaceMethod(Protocol):
     name: str
     model: object
+    novelty_measure: str  # methods of one model with equal measures share their novelty scores
 
     def predict(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray: ...
 
@@ -39,6 +40,8 @@ class BaselineMethod:
     SPN (which offers the same ``marginals`` / ``novelty`` interface)."""
 
     model: Majority | NeighbourVote | PairwiseMRF | PlaceGridModel
+
+    novelty_measure: str = "the model's own"
 
     @property
     def name(self) -> str:
@@ -85,14 +88,15 @@ class TemplateMethod:
         return "pseudo-likelihood" if self.beliefs == "map" and not self.mpe else "log S"
 
     def predict(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray:
+        spn = self.model.instance(topo_map, self.partitions, self.seed)  # one structure lookup per map
+        bp = self.model.map_bp(topo_map, self.partitions, self.seed) if self.beliefs == "map" and not self.mpe else None
         out = []
         for chunk in torch.from_numpy(lam).to(torch.float32).split(CHUNK):
             if self.mpe:
-                out.append(self.model.instance(topo_map, self.partitions, self.seed).mpe(chunk).assignment.numpy())
-            elif self.beliefs == "map":
-                out.append(self.model.map_bp(topo_map, self.partitions, self.seed).beliefs(chunk).marginals.argmax(dim=2).numpy())
+                out.append(spn.mpe(chunk).assignment.numpy())
+            elif bp is not None:
+                out.append(bp.beliefs(chunk).marginals.argmax(dim=2).numpy())
             else:
-                spn = self.model.instance(topo_map, self.partitions, self.seed)
                 out.append(spn.query(chunk, self.mixing).marginals.argmax(dim=2).numpy())
         return np.concatenate(out)
 

@@ -164,7 +164,7 @@ def _one_per_measure(methods: Sequence[PlaceMethod]) -> list[PlaceMethod]:
     seen: set[tuple[int, str]] = set()
     first = []
     for method in methods:
-        key = (id(method.model), getattr(method, "novelty_measure", ""))
+        key = (id(method.model), method.novelty_measure)
         if key not in seen:
             seen.add(key)
             first.append(method)

@@ -212,7 +212,7 @@ class MapBP:
         observed map costs its unknown places' factors, not all K partitions; ``log_cavity``
         is then exact only for places that are not clamped.
         """
-        return self._propagate(lam, _clamped(lam).all(dim=0), self.settings.iterations)
+        return self._propagate(lam, self.settings.iterations, skip_clamped=True)
 
     def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
         """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
@@ -222,13 +222,14 @@ class MapBP:
         c = self.log_unary.shape[1]
         known = labels >= 0
         lam = torch.where(known[..., None], torch.nn.functional.one_hot(labels.clamp_min(0), c).to(self.log_unary.dtype), 1.0)
-        cavity = self._propagate(lam, torch.zeros(self.num_places, dtype=torch.bool), 1).log_cavity
+        cavity = self._propagate(lam, 1, skip_clamped=False).log_cavity
         value = cavity.gather(2, labels.clamp_min(0)[..., None])[..., 0]
         return torch.where(known, value, torch.nan)
 
-    def _propagate(self, lam: Tensor, skip: Tensor, limit: int) -> MapBeliefs:
+    def _propagate(self, lam: Tensor, limit: int, skip_clamped: bool) -> MapBeliefs:
         """Parallel message updates until the largest change is below the tolerance (at most
-        ``limit``), over the factors with a place not in ``skip`` [N]."""
+        ``limit``); with ``skip_clamped``, over the factors with a place not clamped in some
+        batch row only."""
         if lam.dim() != 3 or lam.shape[1] != self.num_places:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
         s = self.settings
@@ -236,10 +237,13 @@ class MapBP:
         with torch.no_grad():
             log_lam = lam.to(self.log_unary.dtype).log()
         log_prior = torch.cat([log_lam + self.log_unary, torch.zeros(batch, 1, c, dtype=log_lam.dtype)], dim=1)
-        skip_padded = torch.cat([skip, torch.ones(1, dtype=torch.bool)])
-        factors = [f.subset(~skip_padded[f.index].all(dim=1)) for f in self._factors]
-        factors = [f for f in factors if f.index.shape[0]]
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
+        factors = list(self._factors)
+        if skip_clamped:
+            skip = clamped.all(dim=0)
+            skip[n] = True  # PAD slots
+            factors = [f.subset(~skip[f.index].all(dim=1)) for f in factors]
+        factors = [f for f in factors if f.index.shape[0]]
         exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
         log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
         active = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in factors]
@@ -307,6 +311,8 @@ def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, stre
     pairwise MRF counts each of its edges once, instead of favouring the often-covered ones.
     """
     n = partitions.num_places
+    if edges.size == 0:  # templates are connected: no edges, no multi-place occurrences
+        return [np.zeros(len(occ)) for occ in partitions.occurrences]
     edge_keys = np.unique(np.minimum(edges[:, 0], edges[:, 1]) * (n + 1) + np.maximum(edges[:, 0], edges[:, 1]))
     inside = []  # per group: (occurrence index [m], edge index [m]) of the edges inside occurrences
     for occ in partitions.occurrences:
@@ -314,9 +320,8 @@ def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, stre
         a, b = np.triu_indices(size, k=1)
         u, v = occ.places[:, a], occ.places[:, b]
         keys = np.minimum(u, v) * (n + 1) + np.maximum(u, v)
-        pos = np.clip(np.searchsorted(edge_keys, keys), 0, max(edge_keys.size - 1, 0))
-        hit = (u >= 0) & (v >= 0) & (edge_keys.size > 0)
-        hit &= edge_keys[pos] == keys if edge_keys.size else hit
+        pos = np.minimum(np.searchsorted(edge_keys, keys), edge_keys.size - 1)
+        hit = (u >= 0) & (v >= 0) & (edge_keys[pos] == keys)
         rows = np.broadcast_to(np.arange(len(occ))[:, None], keys.shape)
         inside.append((rows[hit], pos[hit]))
     coverage = np.zeros(edge_keys.size)

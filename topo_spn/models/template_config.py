@@ -24,10 +24,10 @@ from topo_spn.config_files import find_config
 from topo_spn.graph.templates import TemplateError, template_list
 from topo_spn.models.instance_spn import MIXINGS
 from topo_spn.models.map_beliefs import BPSettings
+from topo_spn.spn.learning import FitConfig
 
 Beliefs = Literal["map", "partitions"]
 BELIEFS: tuple[Beliefs, ...] = ("map", "partitions")
-from topo_spn.spn.learning import FitConfig
 
 
 class TemplateConfigError(ValueError):

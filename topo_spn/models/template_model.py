@@ -283,10 +283,14 @@ class TemplateModel:
             )
         structure = self._structure(topo_map, k, seed)
         lam_t = torch.from_numpy(lam).to(torch.float32)[None]
-        query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing)
         if beliefs is None:
             beliefs = "partitions" if mixing is not None else self.config.beliefs
-        marginals = query.marginals if beliefs == "partitions" else structure.map_bp(self).beliefs(lam_t).marginals
+        if beliefs == "partitions":
+            query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing)
+            marginals = query.marginals
+        else:  # log S and the leave-one-out ratios do not depend on the mixing; "posterior" is one backward pass
+            query, mpe = structure.instance.answer(lam_t, "posterior")
+            marginals = structure.map_bp(self).beliefs(lam_t).marginals
         log_likelihood = float(query.log_likelihood[0])
         count = int(informed.sum())
         per_place = log_likelihood / count if count else math.nan
