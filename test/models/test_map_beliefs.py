@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import torch
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
 from topo_spn.models.map_beliefs import BPSettings, MapBP
+from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
 
@@ -22,6 +24,10 @@ def template_spns(names: list[str]) -> dict[str, SPN]:
         t.name: SPN(SPNConfig(num_vars=t.size, num_states=C, num_sums=3, num_input_mixtures=3, seed=7 + i)).double()
         for i, t in enumerate(template_list(names))
     }
+
+
+def factors(spns: dict[str, SPN], tabulate: bool | None = None) -> dict[str, TemplateFactor]:
+    return {name: TemplateFactor.of(spn, tabulate=tabulate) for name, spn in spns.items()}
 
 
 def occurrences(name: str, rows: list[tuple[int, list[int]]]) -> Occurrences:
@@ -101,7 +107,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
     lam = torch.ones(1, 5, C, dtype=torch.float64)
     lam[0, 0] = torch.tensor([0.0, 1.0, 0.0])  # clamped
     lam[0, 3] = torch.tensor([0.2, 0.5, 0.9])  # soft evidence
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0, tolerance=1e-10, iterations=100))
+    bp = MapBP(parts, edges, factors(spns), settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0, tolerance=1e-10, iterations=100))
     result = bp.beliefs(lam)
     weighted = joint.copy()
     for v in range(5):
@@ -117,7 +123,7 @@ def test_bp_on_a_tree_gives_the_exact_marginals(tree) -> None:
 def test_pseudo_likelihood_is_the_exact_conditional_on_a_tree(tree) -> None:
     parts, edges, spns, joint = tree
     x = (2, 0, 1, 1, 0)
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0))
+    bp = MapBP(parts, edges, factors(spns), settings=BPSettings(strength=1.0, clamped_strength=1.0, unary_floor=0.0))
     value = bp.pseudo_log_likelihood(torch.tensor([x]))
     for v in range(5):
         index = list(x)
@@ -128,7 +134,7 @@ def test_pseudo_likelihood_is_the_exact_conditional_on_a_tree(tree) -> None:
 
 def test_every_edge_covered_once_gives_exponent_strength(tree) -> None:
     parts, edges, spns, _ = tree
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.5))
+    bp = MapBP(parts, edges, factors(spns), settings=BPSettings(strength=1.5))
     assert all(torch.allclose(f.alpha, torch.full_like(f.alpha, 1.5)) for f in bp._factors)
 
 
@@ -142,25 +148,28 @@ def test_exponents_average_the_inverse_coverage_of_their_edges() -> None:
             occurrences("singleton", [(0, [3]), (1, [0])]),
         ),
     )
-    bp = MapBP(parts, np.array([[0, 1], [1, 2], [2, 3]]), template_spns(["three", "singleton"]), settings=BPSettings(strength=1.0))
-    (factors,) = bp._factors
-    np.testing.assert_allclose(factors.alpha.flatten().numpy(), [0.75, 0.75])
+    bp = MapBP(parts, np.array([[0, 1], [1, 2], [2, 3]]), factors(template_spns(["three", "singleton"])), settings=BPSettings(strength=1.0))
+    (threes,) = bp._factors
+    np.testing.assert_allclose(threes.alpha.flatten().numpy(), [0.75, 0.75])
 
 
-def test_batched_factor_messages_equal_per_occurrence_enumeration() -> None:
+@pytest.mark.parametrize("tabulate", [False, True], ids=["spn passes", "joint tables"])
+def test_batched_factor_messages_equal_per_occurrence_enumeration(tabulate: bool) -> None:
     """Every occurrence of every template (star: with empty slots) on a small graph, messages
-    from random cavity messages, against sum over the occurrence's states."""
+    from random cavity messages, against sum over the occurrence's states; slot sums from
+    the template SPNs' passes and from their joint tables."""
     graph = PlaceGraph.from_edges(8, np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5], [2, 5], [1, 6], [1, 7]]))
     names = ["star", "three", "pair", "singleton"]
     parts = partition_graph(graph, template_list(names), 6, np.random.default_rng(3))
     spns = template_spns(names)
-    bp = MapBP(parts, graph.edges, spns)
+    bp = MapBP(parts, graph.edges, factors(spns, tabulate))
     assert any((~f.filled).any() for f in bp._factors)  # empty slots are exercised
+    assert all((f.factor.table is not None) == tabulate for f in bp._factors)
     rng = np.random.default_rng(4)
     for f in bp._factors:
         cavity = torch.from_numpy(np.log(rng.random((1, *f.index.shape, C)) + 0.05))
         messages = f.messages(cavity).exp()[0].numpy()
-        q = slot_marginals(f.spn)
+        q = slot_marginals(f.factor.spn)
         for g in range(f.index.shape[0]):
             filled = [s for s in range(f.index.shape[1]) if bool(f.filled[g, s])]
             for s in filled:
@@ -172,7 +181,7 @@ def test_batched_factor_messages_equal_per_occurrence_enumeration() -> None:
                         slots[t] = x
                         if t != s:
                             weight *= np.exp(float(cavity[0, g, t, x])) / q[t, x]
-                    expected[states[filled.index(s)]] += probability(f.spn, slots) * weight / q[s, states[filled.index(s)]]
+                    expected[states[filled.index(s)]] += probability(f.factor.spn, slots) * weight / q[s, states[filled.index(s)]]
                 np.testing.assert_allclose(messages[g, s], expected / expected.sum(), rtol=1e-6)
 
 
@@ -180,7 +189,7 @@ def test_fully_clamped_factors_are_skipped_without_changing_beliefs() -> None:
     graph = PlaceGraph.from_edges(6, np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]]))
     names = ["three", "pair", "singleton"]
     parts = partition_graph(graph, template_list(names), 4, np.random.default_rng(0))
-    bp = MapBP(parts, graph.edges, template_spns(names), settings=BPSettings(tolerance=1e-10, iterations=200))
+    bp = MapBP(parts, graph.edges, factors(template_spns(names)), settings=BPSettings(tolerance=1e-10, iterations=200))
     lam = torch.nn.functional.one_hot(torch.tensor([[0, 1, 2, 0, 1, 2]]), C).double()
     lam[0, 4] = 1.0  # one unknown place
     skipped = bp.beliefs(lam).marginals
@@ -197,7 +206,7 @@ def test_settings_are_checked(bad: dict) -> None:
 
 def test_exponents_grow_with_the_share_of_clamped_places(tree) -> None:
     parts, edges, spns, _ = tree
-    bp = MapBP(parts, edges, spns, settings=BPSettings(strength=1.0, clamped_strength=3.0))
+    bp = MapBP(parts, edges, factors(spns), settings=BPSettings(strength=1.0, clamped_strength=3.0))
     three = next(f for f in bp._factors if f.index.shape[1] == 3)  # places 0, 1, 2
     clamped = torch.tensor([[False] * 6, [True, False, False, False, False, False], [True, True, True, False, False, False]])
     np.testing.assert_allclose(three.exponents(clamped, 3.0).flatten().numpy(), [1.0, 1.0 + 2.0 / 3.0, 3.0])
@@ -207,12 +216,31 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
     """Class 2 gets no slot mass at all: without a floor its belief is zero whatever the
     evidence; with a floor f its unary is (1 - C f) p + f."""
     parts, edges, spns, _ = tree
-    unseen = {name: torch.log(torch.tensor([[0.5, 0.5, 1e-30]] * spn.num_vars, dtype=torch.float64)) for name, spn in spns.items()}
+    unseen = {
+        name: replace(f, log_slot_marginals=torch.log(torch.tensor([[0.5, 0.5, 1e-30]] * f.spn.num_vars, dtype=torch.float64)))
+        for name, f in factors(spns).items()
+    }
     lam = torch.ones(1, 5, C, dtype=torch.float64)
     lam[0, 4] = torch.tensor([0.01, 0.01, 0.98])  # the evidence says class 2
     for floor, possible in ((0.0, False), (0.01, True)):
-        bp = MapBP(parts, edges, spns, settings=BPSettings(unary_floor=floor), slot_marginals=unseen)
+        bp = MapBP(parts, edges, unseen, settings=BPSettings(unary_floor=floor))
         np.testing.assert_allclose(bp.log_unary.exp()[:, 2].numpy(), floor, atol=1e-12)
         assert (float(bp.beliefs(lam).marginals[0, 4, 2]) > 0.1) == possible
     with pytest.raises(ValueError, match="unary_floor"):
-        MapBP(parts, edges, spns, settings=BPSettings(unary_floor=0.4))
+        MapBP(parts, edges, factors(spns), settings=BPSettings(unary_floor=0.4))
+
+
+def test_small_templates_are_tabulated_and_give_the_slot_sums_of_their_spn() -> None:
+    """The default rule tabulates pairs and threes, not larger templates; the table's slot
+    sums equal dS/dlam of the SPN (autograd through its upward pass)."""
+    spns = template_spns(["star", "three", "pair", "singleton"])
+    made = factors(spns)
+    assert [made[name].table is not None for name in ("star", "three", "pair")] == [False, True, True]
+    rng = np.random.default_rng(5)
+    for name in ("three", "pair", "star"):
+        lam = torch.from_numpy(rng.random((4, spns[name].num_vars, C)))
+        with torch.enable_grad():
+            leaf = lam.clone().requires_grad_(True)
+            (expected,) = torch.autograd.grad(spns[name].log_likelihood(leaf).exp().sum(), leaf)
+        torch.testing.assert_close(made[name].slot_sums(lam), expected)
+        torch.testing.assert_close(TemplateFactor.of(spns[name], tabulate=name == "star").slot_sums(lam), expected)

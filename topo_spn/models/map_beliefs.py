@@ -43,9 +43,15 @@ Messages. A factor's message to its slot s is exact, from its template SPN: with
 incoming (cavity) messages as soft evidence ``lam_t = nu_t / q_{T,t}``, ``dS_T/dlam_s(c)``
 sums P_T over every completion with x_s = c, weighted by the other slots' messages (S_T is
 multilinear, so this does not depend on lam_s): one upward and backward pass of the
-template SPN gives every slot's message, for all occurrences of the template in one batch.
+template SPN gives every slot's message, for all occurrences of the template in one batch
+(a pair's or a three's joint table instead, :mod:`topo_spn.models.template_factor`).
 Messages are raised to alpha (tempered, as in fractional BP), damped in log space and
-iterated in parallel until they change less than ``tolerance``. On a factor graph that is a
+iterated until they change less than ``tolerance``: all occurrences of one template update
+in parallel, the templates in turn, each reading the messages the previous ones just sent
+(on the synthetic 1,024-place building 17 updates instead of 19 in parallel, the same fixed
+point). Only what can still change is recomputed: a factor none of whose free places
+moved, or with a single free place (whose message, an exact conditional given the clamped
+others, is final after the first update), is not evaluated again. On a factor graph that is a
 tree, with alpha = 1, the beliefs are the exact marginals of the product (tested).
 One-place occurrences are constant ratio factors (psi = 1) and send nothing; their slot
 marginal enters p_v.
@@ -66,7 +72,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
-from topo_spn.spn.model import SPN, LogWeights
+from topo_spn.models.template_factor import TemplateFactor
 
 UNDAMPED_UPDATES = 8  # damping starts after this many updates without convergence
 LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passes underflow)
@@ -76,7 +82,7 @@ LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passe
 class BPSettings:
     """Loopy BP settings: ``strength`` and ``clamped_strength`` of the message exponents and
     the ``unary_floor`` of every class's prior (see the module docstring), at most
-    ``iterations`` parallel updates, the stopping ``tolerance`` on the largest change of a
+    ``iterations`` updates, the stopping ``tolerance`` on the largest change of a
     log message, and the geometric ``damping`` of the messages (0: none), switched on only
     after ``UNDAMPED_UPDATES`` updates without convergence.
 
@@ -115,14 +121,12 @@ class BPSettings:
 
 @dataclass(frozen=True)
 class _Factors:
-    """All multi-place occurrences of one template: its SPN, gather index and slot marginals."""
+    """All multi-place occurrences of one template: its factor and gather index."""
 
-    spn: SPN
-    weights: LogWeights
+    factor: TemplateFactor
     index: Tensor  # long [n, |T|], PAD slots -> row num_places (a dummy row)
     filled: Tensor  # bool [n, |T|]
     alpha: Tensor  # [n, 1, 1] the exponent of each occurrence's messages
-    log_slot_marginals: Tensor  # [|T|, C] log q_{T,s}
 
     def subset(self, keep: Tensor) -> _Factors:
         """The occurrences where ``keep`` [n] is true."""
@@ -139,11 +143,12 @@ class _Factors:
         """Normalised log factor-to-place messages [B, n, |T|, C] from log cavity messages of
         the same shape (PAD slots are marginalised, whatever their cavity)."""
         batch, n, size, c = log_cavity.shape
-        log_lam = log_cavity - self.log_slot_marginals
+        log_q = self.factor.log_slot_marginals
+        log_lam = log_cavity - log_q
         log_lam = log_lam - log_lam.amax(dim=3, keepdim=True)
         lam = torch.where(self.filled[None, :, :, None], log_lam.exp(), torch.ones((), dtype=log_lam.dtype))
-        _, grad = self.spn.log_likelihood_and_grad(lam.reshape(batch * n, size, c), self.weights)
-        log_mu = grad.reshape(batch, n, size, c).clamp_min(1e-30).log() - self.log_slot_marginals
+        sums = self.factor.slot_sums(lam.reshape(batch * n, size, c))
+        log_mu = sums.reshape(batch, n, size, c).clamp_min(1e-30).log() - log_q
         log_mu = log_mu - torch.logsumexp(log_mu, dim=3, keepdim=True)
         return log_mu.clamp_min(LOG_FLOOR)
 
@@ -170,25 +175,22 @@ class MapBP:
         self,
         partitions: PartitionSet,
         edges: np.ndarray,
-        spns: Mapping[str, SPN],
-        weights: Mapping[str, LogWeights] | None = None,
+        template_factors: Mapping[str, TemplateFactor],
         settings: BPSettings | None = None,
-        slot_marginals: Mapping[str, Tensor] | None = None,
     ) -> None:
         self.settings = settings or BPSettings()
         self.num_places = n = partitions.num_places
         k = partitions.num_partitions
         alphas = _edge_normalised_exponents(partitions, np.asarray(edges, dtype=np.int64).reshape(-1, 2), self.settings.strength)
-        num_states = next(iter(spns.values())).num_states
-        dtype = next(iter(spns.values())).dtype
+        num_states = next(iter(template_factors.values())).spn.num_states
+        dtype = next(iter(template_factors.values())).spn.dtype
         log_unary = torch.zeros(n + 1, num_states, dtype=dtype)
         factors = []
         for occ, alpha in zip(partitions.occurrences, alphas):
             if len(occ) == 0:
                 continue
-            spn = spns[occ.template.name]
-            w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
-            log_q = slot_marginals[occ.template.name] if slot_marginals is not None else log_slot_marginals(spn, w)
+            factor = template_factors[occ.template.name]
+            log_q = factor.log_slot_marginals
             places = torch.from_numpy(occ.places.copy())
             filled = places >= 0
             index = torch.where(filled, places, n)
@@ -196,7 +198,7 @@ class MapBP:
             log_unary.index_add_(0, index.flatten(), contrib.flatten(0, 1) / k)
             if occ.template.size > 1:
                 alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
-                factors.append(_Factors(spn, w, index, filled, alpha_t, log_q))
+                factors.append(_Factors(factor, index, filled, alpha_t))
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
@@ -222,14 +224,15 @@ class MapBP:
         c = self.log_unary.shape[1]
         known = labels >= 0
         lam = torch.where(known[..., None], torch.nn.functional.one_hot(labels.clamp_min(0), c).to(self.log_unary.dtype), 1.0)
-        cavity = self._propagate(lam, 1, skip_clamped=False).log_cavity
+        cavity = self._propagate(lam, 1, skip_clamped=False, in_turn=False).log_cavity
         value = cavity.gather(2, labels.clamp_min(0)[..., None])[..., 0]
         return torch.where(known, value, torch.nan)
 
-    def _propagate(self, lam: Tensor, limit: int, skip_clamped: bool) -> MapBeliefs:
-        """Parallel message updates until the largest change is below the tolerance (at most
+    def _propagate(self, lam: Tensor, limit: int, skip_clamped: bool, in_turn: bool = True) -> MapBeliefs:
+        """Message updates until the largest change is below the tolerance (at most
         ``limit``); with ``skip_clamped``, over the factors with a place not clamped in some
-        batch row only."""
+        batch row only; templates ``in_turn`` (else all in parallel, every message computed
+        from the previous update's)."""
         if lam.dim() != 3 or lam.shape[1] != self.num_places:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
         s = self.settings
@@ -238,18 +241,23 @@ class MapBP:
             log_lam = lam.to(self.log_unary.dtype).log()
         log_prior = torch.cat([log_lam + self.log_unary, torch.zeros(batch, 1, c, dtype=log_lam.dtype)], dim=1)
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
+        fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
+        fixed[n] = True  # PAD slots
         factors = list(self._factors)
         if skip_clamped:
-            skip = clamped.all(dim=0)
-            skip[n] = True  # PAD slots
-            factors = [f.subset(~skip[f.index].all(dim=1)) for f in factors]
+            factors = [f.subset(~fixed[f.index].all(dim=1)) for f in factors]
         factors = [f for f in factors if f.index.shape[0]]
         exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
         log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
         active = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in factors]
+        # A message to a slot depends on the other slots only, and only messages to free
+        # places matter: a factor with one free place sends it an exact conditional at once.
+        free = ~fixed
+        reused = [(free[f.index] & f.filled).sum(dim=1) >= 2 for f in factors]
         iterations, damping = 0, 0.0
+        total = _total(log_prior, factors, exponents, log_mu)
         while iterations < limit:
-            total = _total(log_prior, factors, exponents, log_mu)
+            change = total if in_turn else torch.zeros_like(total)  # what the next template reads
             moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
             for i, f in enumerate(factors):
                 if not bool(active[i].any()):
@@ -260,15 +268,19 @@ class MapBP:
                 if damping:
                     new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
-                changed = (new - old).abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
+                step = new - old
+                changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
                 log_mu[i][:, active[i]] = new
+                change.index_add_(1, part.index.flatten(), (exponents[i][:, active[i]] * step).flatten(1, 2))
                 moved[part.index[changed].flatten()] = True
+            if not in_turn:
+                total += change
             iterations += 1
-            moved[n] = False
+            moved &= free  # a clamped place's cavity, and so what it sends, never changes
             if not bool(moved.any()):
                 break
             # a factor none of whose places moved would send the same messages again
-            active = [moved[f.index].any(dim=1) for f in factors]
+            active = [moved[f.index].any(dim=1) & again for f, again in zip(factors, reused)]
             if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
                 damping = s.damping
         incoming = _total(torch.zeros_like(log_prior), factors, exponents, log_mu)[:, :n] + self.log_unary
@@ -289,15 +301,6 @@ def _total(log_prior: Tensor, factors: list[_Factors], exponents: list[Tensor], 
 def _clamped(lam: Tensor) -> Tensor:
     """[B, N] whether each place's evidence is one-hot (an observed category)."""
     return ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)
-
-
-def log_slot_marginals(spn: SPN, weights: LogWeights) -> Tensor:
-    """[|T|, C] log marginal of every slot under the template SPN (no evidence): the same
-    for every map, so a model computes it once and passes it to :class:`MapBP`."""
-    ones = torch.ones(1, spn.num_vars, spn.num_states, dtype=spn.dtype)
-    _, grad = spn.log_likelihood_and_grad(ones, weights)
-    q = grad[0] / grad[0].sum(dim=1, keepdim=True)
-    return q.clamp_min(1e-30).log()
 
 
 def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, strength: float) -> list[np.ndarray]:

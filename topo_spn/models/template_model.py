@@ -30,7 +30,7 @@ from topo_spn.graph.partition import PartitionSet, partition_graph
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.instance_spn import InstanceSPN, Mixing
-from topo_spn.models.map_beliefs import MapBP, log_slot_marginals
+from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import (
     category_permutation,
     informed_places,
@@ -39,6 +39,7 @@ from topo_spn.models.map_evidence import (
 )
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.template_config import Beliefs, TemplateConfig
+from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.models.template_data import WeightedRows, occurrence_rows, place_graph
 from topo_spn.spn.learning import fit
 from topo_spn.spn.model import SPN, LogWeights
@@ -101,7 +102,7 @@ class TemplateModel:
     category_set: str = ""
     history: dict[str, list[float]] = field(default_factory=dict)
     _weights: dict[str, LogWeights] = field(default_factory=dict, init=False, repr=False)
-    _slot_marginals: dict[str, torch.Tensor] = field(default_factory=dict, init=False, repr=False)
+    _factors: dict[str, TemplateFactor] = field(default_factory=dict, init=False, repr=False)
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -109,7 +110,7 @@ class TemplateModel:
         for spn in self.spns.values():
             spn.eval()
         self._weights = {name: spn.frozen_log_weights() for name, spn in self.spns.items()}
-        self._slot_marginals = {name: log_slot_marginals(spn, self._weights[name]) for name, spn in self.spns.items()}
+        self._factors = {name: TemplateFactor.of(spn, self._weights[name]) for name, spn in self.spns.items()}
         missing = [t for t in self.config.templates if t not in self.spns]
         if missing:
             raise TemplateModelError(f"no SPN for template(s) {missing}")
@@ -334,9 +335,7 @@ class _Structure:
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
-            self._map_bp = MapBP(
-                self.partitions, self.edges, model.spns, model._weights, model.config.bp, model._slot_marginals
-            )
+            self._map_bp = MapBP(self.partitions, self.edges, model._factors, model.config.bp)
         return self._map_bp
 
 

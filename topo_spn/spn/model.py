@@ -66,6 +66,8 @@ class Trace:
     states: Tensor  # long [V, B]
 
 
+PASS_BYTES = 2**22  # evidence rows per upward + backward pass: about this many bytes of products
+
 ColumnChooser = Callable[[int, Tensor], Tensor]
 """``(sum layer index, reached node [R, B]) -> product column [R, B]``."""
 StateChooser = Callable[[Tensor], Tensor]
@@ -202,11 +204,31 @@ class SPN(nn.Module):
             if weights is None:
                 with torch.no_grad():
                     weights = self.log_weights()
-            with torch.enable_grad():
-                lam = lam.detach().clone().requires_grad_(True)
-                log_value = self._sum_bank(lam, weights)[-1]
-                (grad,) = torch.autograd.grad(log_value.sum(), lam)
-        return log_value.detach(), grad
+            values, grads = [], []
+            for chunk in lam.detach().split(self.rows_per_pass):
+                with torch.enable_grad():
+                    chunk = chunk.clone().requires_grad_(True)
+                    log_value = self._sum_bank(chunk, weights)[-1]
+                    (grad,) = torch.autograd.grad(log_value.sum(), chunk)
+                values.append(log_value.detach())
+                grads.append(grad)
+        if len(values) == 1:
+            return values[0], grads[0]
+        return torch.cat(values), torch.cat(grads)
+
+    @property
+    def rows_per_pass(self) -> int:
+        """Rows of evidence evaluated together by :meth:`log_likelihood_and_grad`.
+
+        Why: the passes are memory-bound (outer products of child vectors, their exps and
+        their gradients, each a tensor per row of the bank's size). Past a few MB per pass
+        they leave the cache: a 6-variable template SPN on 30,000 rows took 500 ms in one
+        pass and 180 ms in chunks of 1,024 (one thread), while small SPNs are fastest in
+        large chunks, where the per-operation overhead is spread over more rows."""
+        floats_per_row = self.layout.num_slots + max(
+            (spec.num_regions * spec.num_columns for spec in self.layout.layers), default=0
+        )
+        return max(256, PASS_BYTES // (4 * floats_per_row))
 
     def conditional_log_prob(self, query: Tensor, evidence: Tensor) -> Tensor:
         """``log P(q | e) = log S(q * e) - log S(e)`` per row, for query and evidence ``[B, V, S]``.
