@@ -17,6 +17,7 @@ from spn_reference import (
 )
 
 from topo_spn.spn import SPN, SPNConfig, evidence_from_states, unknown_evidence
+from topo_spn.spn import model as model_module
 
 SMALL = {
     "3x3 to singletons": SPNConfig(3, 3, num_decompositions=2, num_sums=2, num_input_mixtures=2, seed=1),
@@ -70,6 +71,23 @@ def test_marginals_match_enumeration(name: str) -> None:
     observed = (lam == 1).sum(-1) == 1  # one-hot rows
     observed &= (lam.sum(-1) == 1)
     assert torch.equal(marginals[observed] > 0.5, lam[observed] > 0.5)
+
+
+@pytest.mark.parametrize("name", list(ALL))
+def test_written_out_backward_pass_equals_autograd_in_one_pass_or_in_chunks(name: str, monkeypatch) -> None:
+    """``log_likelihood_and_grad`` runs its own top-down derivative pass, in chunks of
+    ``rows_per_pass`` rows: the gradient of autograd through the upward pass, either way."""
+    spn = random_spn(ALL[name])
+    lam = mixed_evidence(600, spn.config)
+    leaf = lam.clone().requires_grad_(True)
+    expected_value = spn.log_likelihood(leaf)
+    (expected,) = torch.autograd.grad(expected_value.sum(), leaf)
+    for pass_bytes in (model_module.PASS_BYTES, 1):  # 1 byte: chunks of the minimum, 256 rows
+        monkeypatch.setattr(model_module, "PASS_BYTES", pass_bytes)
+        value, grad = spn.log_likelihood_and_grad(lam)
+        torch.testing.assert_close(value, expected_value.detach(), rtol=0, atol=1e-12)
+        torch.testing.assert_close(grad, expected, rtol=1e-10, atol=1e-12)
+    assert spn.rows_per_pass == 256
 
 
 def test_marginals_work_inside_inference_mode() -> None:

@@ -62,8 +62,25 @@ class InputLayer(nn.Module):
 
     def sum_product(self, lam: Tensor, log_weights: Tensor) -> Tensor:
         """Log input-mixture values ``[V * I, B]`` for evidence ``lam [B, V, S]``."""
-        values = torch.bmm(log_weights.exp(), lam.permute(1, 2, 0))  # [V, I, B]
-        return values.log().flatten(0, 1)
+        return self.linear(lam, log_weights.exp()).log().flatten(0, 1)
+
+    @staticmethod
+    def linear(lam: Tensor, weights: Tensor) -> Tensor:
+        """Input-mixture values ``[V, I, B]`` (linear) for evidence ``lam [B, V, S]``."""
+        return torch.bmm(weights, lam.permute(1, 2, 0))
+
+    @staticmethod
+    def backward(grad_values: Tensor, linear: Tensor, weights: Tensor) -> Tensor:
+        """``d L / d lam`` ``[B, V, S]`` from ``d L / d log value`` ``[V, I, B]`` of the input
+        mixtures, their ``linear`` values [V, I, B] and ``weights`` (linear) [V, I, S]."""
+        ratio = torch.where(linear > 0, grad_values / linear, torch.zeros((), dtype=linear.dtype))
+        return torch.bmm(weights.transpose(1, 2), ratio).permute(2, 0, 1)
+
+    def factor_backward(self, grad_values: Tensor) -> Tensor:
+        """``d L / d`` leaf rows ``[F * I * L, B]`` (``factor_index`` order) from the factorised
+        products' ``[F * I, B]``: a product passes its gradient to every factor."""
+        f, i, length = self.factor_index.shape
+        return grad_values.view(f, i, 1, -1).expand(f, i, length, -1).flatten(0, 2)
 
     def max_product(self, log_lam: Tensor, log_weights: Tensor) -> tuple[Tensor, Tensor]:
         """``max_s log w[v, i, s] + log_lam[b, v, s]`` as ``[V * I, B]``, and the argmax states ``[V, I, B]``."""
@@ -124,7 +141,12 @@ class SumLayer(nn.Module):
         return out.reshape(r, d * n**k, -1)
 
     def sum_product(self, bank: Tensor, log_weights: Tensor) -> Tensor:
-        """``log sum_c w[r, m, c] * product_c`` as ``[R * M, B]``.
+        """``log sum_c w[r, m, c] * product_c`` as ``[R * M, B]``."""
+        products, region_shift = self.shifted_products(bank)
+        return (torch.bmm(log_weights.exp(), products).log() + region_shift).flatten(0, 1)
+
+    def shifted_products(self, bank: Tensor) -> tuple[Tensor, Tensor]:
+        """Linear products ``[R, C, B]`` scaled by ``exp(-shift)`` and the log ``shift [R, 1, B]``.
 
         Products are formed in linear space from children shifted by their maxima (EinsumNetworks'
         trick), which touches the big ``[R, C, B]`` tensor once instead of four times; the
@@ -140,8 +162,25 @@ class SumLayer(nn.Module):
         out = scaled[:, :, 0] * (partition_shift - region_shift).exp()
         for child in range(1, k):
             out = out.unsqueeze(-2) * scaled[:, :, child].view((r, d) + (1,) * child + (n, -1))
-        values = torch.bmm(log_weights.exp(), out.reshape(r, d * n**k, -1)).log() + region_shift[:, 0]
-        return values.flatten(0, 1)
+        return out.reshape(r, d * n**k, -1), region_shift[:, 0]
+
+    def backward(self, grad_values: Tensor, products: Tensor, linear: Tensor, weights: Tensor) -> Tensor:
+        """``d L / d log child`` ``[R * D * K * n, B]`` (rows in ``child_index`` order) from
+        ``d L / d log value`` ``[R, M, B]`` of this layer's sum nodes, given the forward
+        pass's shifted ``products`` [R, C, B], ``linear`` sums [R, M, B] and ``weights``
+        (linear) [R, M, C].
+
+        A sum passes to product c the share ``w_c p_c / value`` of its gradient; a product
+        passes all it gets to each child (log product = sum of log children), so child k's
+        node j collects the flow of every column that picks it."""
+        r, d, k, n = self.child_index.shape
+        ratio = torch.where(linear > 0, grad_values / linear, torch.zeros((), dtype=linear.dtype))
+        flow = torch.bmm(weights.transpose(1, 2), ratio) * products  # [R, C, B]
+        flow = flow.view((r, d) + (n,) * k + (-1,))
+        if k == 1:
+            return flow.flatten(0, 2)
+        per_child = [flow.sum(dim=tuple(2 + other for other in range(k) if other != child)) for child in range(k)]
+        return torch.stack(per_child, dim=2).flatten(0, 3)
 
     def max_product(self, bank: Tensor, log_weights: Tensor) -> tuple[Tensor, Tensor]:
         """``max_c log w[r, m, c] + log product_c`` as ``[R * M, B]``, and the log products ``[R, C, B]``.

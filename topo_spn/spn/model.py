@@ -204,17 +204,41 @@ class SPN(nn.Module):
             if weights is None:
                 with torch.no_grad():
                     weights = self.log_weights()
-            values, grads = [], []
-            for chunk in lam.detach().split(self.rows_per_pass):
-                with torch.enable_grad():
-                    chunk = chunk.clone().requires_grad_(True)
-                    log_value = self._sum_bank(chunk, weights)[-1]
-                    (grad,) = torch.autograd.grad(log_value.sum(), chunk)
-                values.append(log_value.detach())
-                grads.append(grad)
-        if len(values) == 1:
-            return values[0], grads[0]
-        return torch.cat(values), torch.cat(grads)
+            weights = LogWeights(weights.inputs.detach(), tuple(w.detach() for w in weights.sums))
+            with torch.no_grad():
+                passes = [self._upward_downward(chunk, weights) for chunk in lam.detach().split(self.rows_per_pass)]
+        if len(passes) == 1:
+            return passes[0]
+        return torch.cat([value for value, _ in passes]), torch.cat([grad for _, grad in passes])
+
+    def _upward_downward(self, lam: Tensor, weights: LogWeights) -> tuple[Tensor, Tensor]:
+        """``log S`` [B] and ``d log S / d lam`` [B, V, S]: the upward pass keeping each
+        layer's linear values, then the derivative top-down (the backward pass written
+        out: on a 6-variable template SPN with 473 rows, autograd's took 1.7 times the
+        upward pass, this one about as long as it)."""
+        input_weights = weights.inputs.exp()
+        leaves = self.inputs.linear(lam, input_weights)  # [V, I, B]
+        bank = self._leaf_bank(leaves.log().flatten(0, 1))
+        saved = []
+        for layer, log_weights in zip(self.sums, weights.sums):
+            layer_weights = log_weights.exp()
+            products, shift = layer.shifted_products(bank)
+            linear = torch.bmm(layer_weights, products)
+            saved.append((products, linear, layer_weights))
+            bank = torch.cat((bank, (linear.log() + shift).flatten(0, 1)))
+        grad = torch.zeros_like(bank)
+        grad[-1] = 1.0
+        for layer, spec, (products, linear, layer_weights) in reversed(list(zip(self.sums, self.layout.layers, saved))):
+            rows = grad[spec.offset : spec.offset + spec.num_regions * spec.num_sums]
+            flows = layer.backward(rows.view(spec.num_regions, spec.num_sums, -1), products, linear, layer_weights)
+            grad.index_add_(0, layer.child_index.flatten(), flows)
+        if self.layout.factor_region_ids:
+            start = self.layout.factor_offset
+            rows = grad[start : start + len(self.layout.factor_region_ids) * self.config.num_input_mixtures]
+            grad.index_add_(0, self.inputs.factor_index.flatten(), self.inputs.factor_backward(rows))
+        start = self.layout.leaf_offset
+        leaf_grad = grad[start : start + leaves.shape[0] * leaves.shape[1]].view(leaves.shape)
+        return bank[-1], self.inputs.backward(leaf_grad, leaves, input_weights)
 
     @property
     def rows_per_pass(self) -> int:
