@@ -14,7 +14,14 @@ repeats:
   factors, ``TemplateModel.map_bp(...).beliefs``) with a fresh structure (partitioning and
   factor tensors included) and with the structure cached;
 * infer cold / warm: ``TemplateModel.infer`` (query + MPE + novelty score) with a fresh
-  structure (cold: partitions not cached) and with the same structure again (warm).
+  structure (cold: partitions not cached) and with the same map again (warm: partitions
+  cached and BP starting where it stopped, so it has nothing to update).
+
+A second table times the path a robot's node takes: the map grows by 1-3 places per
+update (``topo_spn.data.growing``, breadth-first from a random place) and every revision
+is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
+BP started from its messages; medians over 30 updates near each size, split by how many
+places the update added, beside the incremental partitioning alone.
 
 Evidence is realistic: every place's true category observed except a random 20 % (as a
 robot's map with unvisited placeholders). Prints one table; GraphSPN (the thesis'
@@ -34,11 +41,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
+from topo_spn.graph.partition import partition_graph
+from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
+from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import label_evidence, labels
 from topo_spn.models.template_config import TemplateConfig
+from topo_spn.models.template_data import place_graph
 from topo_spn.models.template_model import TemplateModel
 
 KS = (5, 40, 100)
@@ -80,6 +92,48 @@ def realistic_evidence(topo_map: TopoMap, categories: tuple[str, ...], rng: np.r
     lam = label_evidence(truth, len(categories))
     lam[rng.random(truth.size) < 0.2] = 1.0
     return lam
+
+
+def stable_evidence(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarray:
+    """As :func:`realistic_evidence`, but the unknown 20 % chosen by place id, so that a
+    place keeps its evidence from one revision of a growing map to the next."""
+    lam = label_evidence(labels(topo_map, categories), len(categories))
+    lam[(topo_map.arrays().ids * 2654435761 % 2**32) / 2**32 < 0.2] = 1.0
+    return lam
+
+
+def growing_table(model: TemplateModel, maps: list[tuple[str, TopoMap]], updates: int = 30) -> None:
+    print(f"\ngrowing map, K = {model.config.partitions}: infer per update (1-3 places added), median ms")
+    print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'partitions':>11s}")
+    for name, topo_map in maps:
+        revisions = list(growing_revisions(topo_map, np.random.default_rng(3), first=len(topo_map) - 2 * updates))
+        model.clear_cache()
+        by_added: dict[int, list[float]] = {1: [], 2: [], 3: []}
+        partition_times = []
+        templates = template_list(model.config.templates)
+        parts = None
+        for i, revision in enumerate(revisions[: updates + 4]):
+            lam = stable_evidence(revision, model.categories)
+            start = time.perf_counter()
+            model.infer(revision, evidence=lam)
+            elapsed = (time.perf_counter() - start) * 1e3
+            arrays, graph = revision.arrays(), place_graph(revision)
+            start = time.perf_counter()
+            if parts is None:
+                parts = partition_graph(graph, templates, model.config.partitions, np.random.default_rng(0))
+            else:
+                new_of_old = index_map(previous.ids, arrays.ids)
+                changed = changed_places(previous.ids, previous.edges, arrays.ids, arrays.edges)
+                parts = update_partitions(parts, new_of_old, changed, graph, templates, np.random.default_rng(i)).partitions
+            partitioning = (time.perf_counter() - start) * 1e3
+            previous = arrays
+            if i >= 3:  # the first revisions are partitioned from scratch
+                by_added.setdefault(len(revision) - len(revisions[i - 1]), []).append(elapsed)
+                partition_times.append(partitioning)
+        cells = [f"{statistics.median(by_added[a]):>7.1f}" if by_added.get(a) else f"{'-':>7s}" for a in (1, 2, 3)]
+        every = [t for times in by_added.values() for t in times]
+        print(f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f} {statistics.median(partition_times):>11.1f}")
+        model.clear_cache()
 
 
 def main() -> int:
@@ -139,6 +193,7 @@ def main() -> int:
                 f"{beliefs_warm:>11.1f}ms {iterations:>8d} {cold:>9.1f}ms {warm:>9.1f}ms {1e3 * cold / n:>9.1f}"
             )
             model.clear_cache()  # keep memory flat across the big maps
+    growing_table(model, [(name, topo_map) for name, topo_map in maps if not name.startswith("COLD")])
     return 0
 
 

@@ -3,7 +3,10 @@
 Starts ``spn_inference`` in its own process with a template model trained here on
 synthetic floors, publishes TopologicalMaps of ~150 and ~1,000 places from this process
 and measures the time from publishing a map to receiving its SemanticMap (matched by
-revision). Prints median / p90 / min per size. Run: ``.venv/bin/python bench/ros_latency.py``.
+revision). Two paths per size: the same map republished under new revisions (structure
+cached), and a growing map, each publication 1-3 places larger than the last (what a
+robot's mapper sends; ``topo_spn.data.growing``), a fifth of its places unvisited.
+Prints median / p90 / min per size and path. Run: ``.venv/bin/python bench/ros_latency.py``.
 """
 
 from __future__ import annotations
@@ -19,9 +22,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
+from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import TopoMap, disjoint_union
@@ -40,10 +45,21 @@ def _maps() -> tuple[list[TopoMap], dict[str, TopoMap]]:
 _revisions = itertools.count(1)
 
 
-def _measure(node, publisher, topo_map: TopoMap, replies: dict[int, float], runs: int) -> list[float]:
-    """Latencies (ms) of ``runs`` publications of ``topo_map``, each under a new revision."""
+def _growing(topo_map: TopoMap, runs: int) -> list[TopoMap]:
+    """The last ``runs`` revisions of ``topo_map`` growing by 1-3 places, places whose id
+    hashes below 0.2 unvisited (no category, the same in every revision)."""
+    revisions = list(growing_revisions(topo_map, np.random.default_rng(3), first=len(topo_map) - 2 * runs))[-runs:]
+    for revision in revisions:
+        for place_id in list(revision.places):
+            if (place_id * 2654435761 % 2**32) / 2**32 < 0.2:
+                revision.set_category(place_id, None)
+    return revisions
+
+
+def _measure(node, publisher, maps: list[TopoMap], replies: dict[int, float]) -> list[float]:
+    """Latencies (ms) of publishing ``maps`` in turn, each under a new revision."""
     latencies = []
-    for _ in range(runs):
+    for topo_map in maps:
         topo_map.revision = next(_revisions)
         msg = topo_map_to_msg(topo_map, node.get_clock().now().to_msg())
         sent = time.perf_counter()
@@ -83,16 +99,17 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=0.05)
         print(f"spn_inference with K={args.partitions}; {args.runs} maps per size; latency publish -> SemanticMap received")
         for label, topo_map in sized.items():
-            _measure(node, publisher, topo_map, replies, 3)  # warm-up (partition caches, allocator)
-            values = sorted(_measure(node, publisher, topo_map, replies, args.runs))
-            if not values:
-                print(f"{label:>6} places ({len(topo_map)}): no replies")
-                continue
-            p90 = values[int(0.9 * (len(values) - 1))]
-            print(
-                f"{label:>6} places ({len(topo_map):5d}): median {statistics.median(values):7.1f} ms  "
-                f"p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"
-            )
+            growing = _growing(topo_map, args.runs + 3)
+            for path, maps in (("same map", [topo_map] * (args.runs + 3)), ("growing", growing)):
+                values = sorted(_measure(node, publisher, maps, replies)[3:])  # 3 to warm up
+                if not values:
+                    print(f"{label:>6} places ({len(topo_map)}), {path}: no replies")
+                    continue
+                p90 = values[int(0.9 * (len(values) - 1))]
+                print(
+                    f"{label:>6} places ({len(topo_map):5d}), {path:8s}: median {statistics.median(values):7.1f} ms  "
+                    f"p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"
+                )
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

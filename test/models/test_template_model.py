@@ -10,15 +10,18 @@ import numpy as np
 import pytest
 import torch
 
+from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.examples import example_map
 from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import Place, TopoMap
+from topo_spn.models.instance_spn import InstanceSPN
+from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import labels
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.template_config import SPNShape, TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
-from topo_spn.models.template_data import mirrored_rows
+from topo_spn.models.template_data import mirrored_rows, place_graph
 from topo_spn.models.template_file import TemplateFileError
 from topo_spn.models.template_model import TemplateModel, TemplateModelError
 from topo_spn.spn.io import save_spn
@@ -85,6 +88,7 @@ def test_infer_clamps_observations_and_infers_the_rest(model) -> None:
 
 def test_map_wide_beliefs_by_default_and_partition_mixtures_on_request(model) -> None:
     topo_map = example_map()
+    model.clear_cache()  # infer's BP starts where the last one stopped: start cold here
     default = model.infer(topo_map)
     prior, exact = model.infer(topo_map, mixing="prior"), model.infer(topo_map, mixing="posterior")
     lam = torch.from_numpy(model.evidence(topo_map)).to(torch.float32)[None]
@@ -223,6 +227,7 @@ def test_save_and_load_round_trip(model, tmp_path: Path) -> None:
     loaded = TemplateModel.load(path)
     assert loaded.categories == model.categories and loaded.config == model.config
     np.testing.assert_array_equal(loaded.calibration.reference, model.calibration.reference)
+    model.clear_cache()  # no warm start from earlier queries: the same answer exactly
     a, b = model.infer(example_map()), loaded.infer(example_map())
     np.testing.assert_allclose(a.marginals, b.marginals, atol=1e-6)
     np.testing.assert_array_equal(a.mpe, b.mpe)
@@ -281,3 +286,46 @@ def test_infer_works_inside_inference_mode(model) -> None:
         inside = model.infer(topo_map)
     np.testing.assert_allclose(inside.marginals, plain.marginals)
     np.testing.assert_array_equal(inside.mpe, plain.mpe)
+
+
+def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch(model, floors) -> None:
+    """Revisions growing by 1-3 places: each is partitioned from the previous one (valid exact
+    covers), its instance SPN gives what one built from scratch over the same partitions
+    gives (1e-5), and BP started from the previous revision's messages agrees with a cold
+    start over the same partitions (to about BP's tolerance)."""
+    model.clear_cache()
+    floor = floors[4]
+    revisions = list(growing_revisions(floor, np.random.default_rng(2), first=len(floor) - 12))
+    assert len(revisions) >= 4 and len(revisions[-1]) == len(floor)
+    compared = 0
+    for revision in revisions:
+        lam = model.evidence(revision)
+        lam[np.random.default_rng(revision.revision).random(len(revision)) < 0.4] = 1.0  # unknown places
+        result = model.infer(revision, evidence=lam)
+        structure = model._structure(revision, None, 0)
+        structure.partitions.check_exact_cover()
+        lam_t = torch.from_numpy(lam).to(torch.float32)[None]
+        scratch = InstanceSPN(structure.partitions, model.spns, model._weights, regions=place_graph(revision).components())
+        assert result.log_likelihood == pytest.approx(float(scratch.log_likelihood(lam_t)[0]), abs=1e-5)
+        cold = MapBP(structure.partitions, structure.edges, model._factors, model.config.bp).beliefs(lam_t)
+        if cold.iterations < model.config.bp.iterations:  # converged (loopy BP need not)
+            np.testing.assert_allclose(result.marginals, cold.marginals[0].double().numpy(), atol=5e-3)
+            compared += 1
+    assert structure.updates == len(revisions) - 1  # every revision after the first was incremental
+    assert compared >= len(revisions) // 2
+
+
+def test_warm_bp_recomputes_only_what_the_evidence_change_touches(model, floors) -> None:
+    topo_map = floors[4]
+    lam = torch.from_numpy(model.evidence(topo_map)).to(torch.float32)[None]
+    lam[0, ::3] = 1.0
+    bp = model.map_bp(topo_map)
+    first = bp.beliefs(lam, warm=True)
+    again = bp.beliefs(lam, warm=True)  # nothing changed: one pass over nothing
+    assert again.iterations == 1
+    torch.testing.assert_close(again.marginals, first.marginals)
+    changed = lam.clone()
+    changed[0, 1] = 1.0  # one more unknown place
+    warm, cold = bp.beliefs(changed, warm=True), bp.beliefs(changed)
+    torch.testing.assert_close(warm.marginals, cold.marginals, atol=5e-3, rtol=0)
+    assert warm.iterations <= cold.iterations

@@ -64,7 +64,7 @@ unlike ``log S``, compares every place with all of its template contexts at once
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -124,6 +124,7 @@ class _Factors:
     """All multi-place occurrences of one template: its factor and gather index."""
 
     factor: TemplateFactor
+    group: int  # index of its template group in the partition set
     index: Tensor  # long [n, |T|], PAD slots -> row num_places (a dummy row)
     filled: Tensor  # bool [n, |T|]
     alpha: Tensor  # [n, 1, 1] the exponent of each occurrence's messages
@@ -164,6 +165,17 @@ class MapBeliefs:
     iterations: int
 
 
+@dataclass(frozen=True)
+class _Memory:
+    """The last one-row query: its evidence [N, C] (NaN rows: places it did not have) and,
+    per factor group, the messages [n, |T|, C] and whether each occurrence's were computed
+    (``known`` [n]; fully clamped ones are not)."""
+
+    lam: Tensor
+    log_mu: tuple[Tensor, ...]
+    known: tuple[Tensor, ...]
+
+
 class MapBP:
     """Loopy BP over the factors of a map's K partitions (see the module docstring).
 
@@ -186,7 +198,7 @@ class MapBP:
         dtype = next(iter(template_factors.values())).spn.dtype
         log_unary = torch.zeros(n + 1, num_states, dtype=dtype)
         factors = []
-        for occ, alpha in zip(partitions.occurrences, alphas):
+        for group, (occ, alpha) in enumerate(zip(partitions.occurrences, alphas)):
             if len(occ) == 0:
                 continue
             factor = template_factors[occ.template.name]
@@ -198,14 +210,15 @@ class MapBP:
             log_unary.index_add_(0, index.flatten(), contrib.flatten(0, 1) / k)
             if occ.template.size > 1:
                 alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
-                factors.append(_Factors(factor, index, filled, alpha_t))
+                factors.append(_Factors(factor, group, index, filled, alpha_t))
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
         self.log_unary = torch.log(torch.softmax(log_unary[:n], dim=1) * (1 - num_states * floor) + floor)
         self._factors = tuple(factors)
+        self._memory: _Memory | None = None
 
-    def beliefs(self, lam: Tensor) -> MapBeliefs:
+    def beliefs(self, lam: Tensor, warm: bool = False) -> MapBeliefs:
         """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of
         ones are unknown, others likelihoods).
 
@@ -213,8 +226,38 @@ class MapBP:
         messages reach only clamped places, whose beliefs they cannot change. So a mostly
         observed map costs its unknown places' factors, not all K partitions; ``log_cavity``
         is then exact only for places that are not clamped.
+
+        ``warm`` (one batch row): start from the messages of the previous one-row query (or
+        of the previous revision's, see :meth:`inherit`) and update first only the factors
+        that touch a place whose evidence changed, or that are new: an update that changes
+        a few places costs the messages it changes, not the whole map's (docs/design.md,
+        "Growing maps"). The result agrees with a cold start to about the tolerance.
         """
-        return self._propagate(lam, self.settings.iterations, skip_clamped=True)
+        return self._propagate(lam, self.settings.iterations, skip_clamped=True, warm=warm)
+
+    def inherit(self, previous: MapBP, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
+        """Take over ``previous``'s last messages for the occurrences this map kept from its
+        partitions (``kept[group]`` [n]: the occurrence's index in ``previous``'s group, -1
+        if new; ``new_of_old`` maps its places to these, -1 if removed), so that the next
+        warm query starts there."""
+        memory = previous._memory
+        if memory is None:
+            return
+        old = {f.group: (mu, known) for f, mu, known in zip(previous._factors, memory.log_mu, memory.known)}
+        log_mu, known = [], []
+        for f in self._factors:
+            mu = torch.zeros(*f.index.shape, memory.lam.shape[1], dtype=self.log_unary.dtype)
+            done = torch.zeros(f.index.shape[0], dtype=torch.bool)
+            if f.group in old:
+                rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
+                has = rows >= 0
+                mu[has], done[has] = old[f.group][0][rows[has]], old[f.group][1][rows[has]]
+            log_mu.append(mu)
+            known.append(done)
+        lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
+        survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
+        lam[survived[survived >= 0]] = memory.lam[survived >= 0]
+        self._memory = _Memory(lam, tuple(log_mu), tuple(known))
 
     def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
         """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
@@ -228,11 +271,14 @@ class MapBP:
         value = cavity.gather(2, labels.clamp_min(0)[..., None])[..., 0]
         return torch.where(known, value, torch.nan)
 
-    def _propagate(self, lam: Tensor, limit: int, skip_clamped: bool, in_turn: bool = True) -> MapBeliefs:
+    def _propagate(
+        self, lam: Tensor, limit: int, skip_clamped: bool, in_turn: bool = True, warm: bool = False
+    ) -> MapBeliefs:
         """Message updates until the largest change is below the tolerance (at most
         ``limit``); with ``skip_clamped``, over the factors with a place not clamped in some
         batch row only; templates ``in_turn`` (else all in parallel, every message computed
-        from the previous update's)."""
+        from the previous update's); ``warm``: see :meth:`beliefs`. One-row queries over
+        the skipped factors are remembered for the next warm one."""
         if lam.dim() != 3 or lam.shape[1] != self.num_places:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
         s = self.settings
@@ -243,13 +289,19 @@ class MapBP:
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
         fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
         fixed[n] = True  # PAD slots
-        factors = list(self._factors)
-        if skip_clamped:
-            factors = [f.subset(~fixed[f.index].all(dim=1)) for f in factors]
-        factors = [f for f in factors if f.index.shape[0]]
+        everything = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors]
+        keeps = [~fixed[f.index].all(dim=1) for f in self._factors] if skip_clamped else everything
+        factors = [f.subset(keep) for f, keep in zip(self._factors, keeps)]
         exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
         log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
         active = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in factors]
+        memory = self._memory if warm and batch == 1 else None
+        if memory is not None:
+            dirty = torch.cat([~(lam[0].to(memory.lam.dtype) == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])
+            for i, (f, keep) in enumerate(zip(factors, keeps)):
+                known = memory.known[i][keep]
+                log_mu[i][0] = torch.where(known[:, None, None], memory.log_mu[i][keep], log_mu[i][0])
+                active[i] = ~known | dirty[f.index].any(dim=1)
         # A message to a slot depends on the other slots only, and only messages to free
         # places matter: a factor with one free place sends it an exact conditional at once.
         free = ~fixed
@@ -283,11 +335,23 @@ class MapBP:
             active = [moved[f.index].any(dim=1) & again for f, again in zip(factors, reused)]
             if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
                 damping = s.damping
+        if batch == 1 and skip_clamped:
+            self._remember(lam[0], keeps, log_mu)
         incoming = _total(torch.zeros_like(log_prior), factors, exponents, log_mu)[:, :n] + self.log_unary
         log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
         marginals = torch.softmax(log_lam + incoming, dim=2)
         return MapBeliefs(marginals, log_cavity, iterations)
 
+    def _remember(self, lam: Tensor, keeps: list[Tensor], log_mu: list[Tensor]) -> None:
+        """Keep a one-row query's evidence and messages (``log_mu[i]`` [1, kept rows, ...]
+        of the rows ``keeps[i]`` of factor group i) for the next warm query."""
+        full_mu, known = [], []
+        for f, keep, mu in zip(self._factors, keeps, log_mu):
+            full = torch.zeros(*f.index.shape, lam.shape[1], dtype=mu.dtype)
+            full[keep] = mu[0]
+            full_mu.append(full)
+            known.append(keep.clone())
+        self._memory = _Memory(lam.clone(), tuple(full_mu), tuple(known))
 
 
 def _total(log_prior: Tensor, factors: list[_Factors], exponents: list[Tensor], log_mu: list[Tensor]) -> Tensor:

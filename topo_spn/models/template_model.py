@@ -10,7 +10,10 @@ Rebuilding the instance SPN for a map is partitioning plus index tensors; the te
 own mixture over the K partitions (an instance SPN per component, multiplied): otherwise
 how well partition k tiles one component would decide how another is read. Partitions depend only on the map's
 structure, so they are cached by structure: a map whose categories or evidence change
-(the usual update while a robot explores) re-uses them, and only the SPN passes run.
+re-uses them, and only the SPN passes run. A map whose structure changed a little (the
+usual update while a robot explores: a few places added) is partitioned incrementally from
+the latest cached structure, and its map-wide BP starts from that structure's messages
+(docs/design.md, "Growing maps").
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import torch
 from tqdm.auto import tqdm
 
 from topo_spn.graph.partition import PartitionSet, partition_graph
+from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.instance_spn import InstanceSPN, Mixing
@@ -47,6 +51,13 @@ from topo_spn.spn.structure import SPNConfig
 
 DEFAULT_SEED = 0
 CACHE_SIZE = 16  # instance SPNs kept per model (distinct map structures / K / seeds)
+# A map whose structure is not cached is partitioned incrementally from the latest cached
+# one (its previous revision, docs/design.md "Growing maps") when its changed and removed
+# places are at most this share of its places (an unrelated map is partitioned afresh),
+# and fully after this many incremental updates in a row, so that the packing left by many
+# local repairs never drifts far from Algorithm 1's.
+INCREMENTAL_SHARE = 0.1
+FULL_REPARTITION_EVERY = 100
 
 
 class TemplateModelError(ValueError):
@@ -219,13 +230,38 @@ class TemplateModel:
                 self._cache.move_to_end(key)
                 return self._cache[key]
         graph = place_graph(topo_map)
-        parts = partition_graph(graph, template_list(self.config.templates), k, np.random.default_rng(seed), attempts)
-        structure = _Structure(parts, arrays.edges, InstanceSPN(parts, self.spns, self._weights, regions=graph.components()))
+        templates = template_list(self.config.templates)
+        previous = self._latest_structure(k, attempts, seed) if key is not None else None
+        update = None
+        if previous is not None and previous.updates < FULL_REPARTITION_EVERY:
+            new_of_old = index_map(previous.ids, arrays.ids)
+            changed = changed_places(previous.ids, previous.edges, arrays.ids, arrays.edges)
+            if changed.sum() + (new_of_old < 0).sum() <= INCREMENTAL_SHARE * arrays.num_places:
+                rng = np.random.default_rng([seed, int(key[1][:8], 16)])  # deterministic per sequence of maps
+                update = update_partitions(previous.partitions, new_of_old, changed, graph, templates, rng)
+        if update is None:
+            parts = partition_graph(graph, templates, k, np.random.default_rng(seed), attempts)
+        else:
+            parts = update.partitions
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=graph.components())
+        if update is None:
+            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), 0)
+        else:
+            origin = (previous, update.kept, new_of_old)
+            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, origin)
         if key is not None:
             self._cache[key] = structure
             while len(self._cache) > CACHE_SIZE:
                 self._cache.popitem(last=False)
         return structure
+
+    def _latest_structure(self, k: int, attempts: int, seed: int) -> _Structure | None:
+        """The most recently used cached structure partitioned with the same K, attempts and
+        seed: the previous revision of a map the node keeps receiving."""
+        for structure in reversed(self._cache.values()):
+            if structure.settings == (k, attempts, seed):
+                return structure
+        return None
 
     def clear_cache(self) -> None:
         """Forget the cached instance SPNs (e.g. after a run of one-off maps)."""
@@ -291,7 +327,7 @@ class TemplateModel:
             marginals = query.marginals
         else:  # log S and the leave-one-out ratios do not depend on the mixing; "posterior" is one backward pass
             query, mpe = structure.instance.answer(lam_t, "posterior")
-            marginals = structure.map_bp(self).beliefs(lam_t).marginals
+            marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
         log_likelihood = float(query.log_likelihood[0])
         count = int(informed.sum())
         per_place = log_likelihood / count if count else math.nan
@@ -331,11 +367,20 @@ class _Structure:
     partitions: PartitionSet
     edges: np.ndarray
     instance: InstanceSPN
+    ids: np.ndarray  # place ids, in the order of the partitions' place indices
+    settings: tuple[int, int, int]  # K, attempts, seed
+    updates: int  # incremental updates since the last full partitioning
+    # the previous revision's structure, the occurrences kept from it and its place
+    # renumbering: BP starts from its messages (dropped once used)
+    origin: tuple[_Structure, tuple[np.ndarray, ...], np.ndarray] | None = None
     _map_bp: MapBP | None = None
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
             self._map_bp = MapBP(self.partitions, self.edges, model._factors, model.config.bp)
+            if self.origin is not None and self.origin[0]._map_bp is not None:
+                self._map_bp.inherit(self.origin[0]._map_bp, self.origin[1], self.origin[2])
+            self.origin = None
         return self._map_bp
 
 

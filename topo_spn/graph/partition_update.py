@@ -1,0 +1,105 @@
+"""The K partitions of a map's next revision, from those of the previous one.
+
+While a robot explores, almost every map update adds a place or two, a few edges, or turns
+a placeholder into a place; re-running Algorithm 1 on the whole map for that costs the
+whole map (12 ms at 139 places, over 500 ms at 10,000 with K = 40). Here every occurrence
+of every partition that does not touch the change is kept, and Algorithm 1
+(:func:`~topo_spn.graph.partition.greedy_cover`, with the same template order) covers only
+the places the others leave free: the *changed* places (new ones, and the ends of every
+edge added or removed, including the edges of removed places) grown by their neighbours,
+together with every place of an occurrence that touched them. The result is again an
+exact cover of the map by connected occurrences matching their templates: a kept
+occurrence has no changed place, so none of its edges changed (docs/design.md, "Growing
+maps").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from topo_spn.graph.partition import Occurrences, PartitionSet, greedy_cover
+from topo_spn.graph.templates import PAD, PlaceGraph, Template, TemplateError
+
+
+@dataclass(frozen=True)
+class PartitionUpdate:
+    """The new partitions; for each of their template groups, ``kept[i]`` [n] the index of
+    each occurrence in the previous set's group (-1: new); the ``changed`` places [N]
+    (bool, new order) and the number of (partition, place) pairs re-partitioned."""
+
+    partitions: PartitionSet
+    kept: tuple[np.ndarray, ...]
+    changed: np.ndarray
+    repartitioned: int
+
+
+def index_map(previous_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """[N_previous] the new index of every previous place (-1 where it was removed)."""
+    if ids.size == 0:
+        return np.full(previous_ids.size, -1, dtype=np.int64)
+    order = np.argsort(ids, kind="stable")
+    pos = np.minimum(np.searchsorted(ids[order], previous_ids), ids.size - 1)
+    return np.where(ids[order][pos] == previous_ids, order[pos], -1).astype(np.int64)
+
+
+def changed_places(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """[N] bool: the places that are new or gained or lost an edge (``edges`` as index pairs
+    into their own revision's ``ids``)."""
+    n = ids.size
+    new_of_old = index_map(previous_ids, ids)
+    changed = np.ones(n, dtype=bool)
+    changed[new_of_old[new_of_old >= 0]] = False  # places that existed before
+    old = new_of_old[np.asarray(previous_edges, dtype=np.int64).reshape(-1, 2)]
+    lost = (old < 0).any(axis=1)  # edges of removed places: the surviving end changed
+    changed[old[lost].ravel()[old[lost].ravel() >= 0]] = True
+    old = np.sort(old[~lost], axis=1)
+    edges = np.sort(np.asarray(edges, dtype=np.int64).reshape(-1, 2), axis=1)
+    moved = np.setxor1d(old[:, 0] * (n + 1) + old[:, 1], edges[:, 0] * (n + 1) + edges[:, 1])
+    changed[moved // (n + 1)] = True
+    changed[moved % (n + 1)] = True
+    return changed
+
+
+def update_partitions(
+    previous: PartitionSet,
+    new_of_old: np.ndarray,
+    changed: np.ndarray,
+    graph: PlaceGraph,
+    templates: Sequence[Template],
+    rng: np.random.Generator,
+    grow: int = 1,
+) -> PartitionUpdate:
+    """Partitions of ``graph`` from ``previous`` (the partitions of the previous revision):
+    ``new_of_old`` maps its places to ``graph``'s (-1: removed, see :func:`index_map`),
+    ``changed`` [N] marks the places whose edges changed (see :func:`changed_places`).
+    Occurrences within ``grow`` hops of a changed place, or holding a removed one, are
+    dissolved; ``templates`` (the list ``previous`` was made with) cover what they free."""
+    names = [occ.template.name for occ in previous.occurrences]
+    if names != [t.name for t in templates]:
+        raise TemplateError(f"the previous partitions used templates {names}, not {[t.name for t in templates]}")
+    k, n = previous.num_partitions, graph.num_places
+    region = np.asarray(changed, dtype=bool).copy()
+    for _ in range(grow):
+        neighbours = graph.neighbors[region]
+        region[neighbours[neighbours >= 0]] = True
+    region = np.append(region, False)  # index n: PAD
+    available = np.ones((k, n), dtype=bool)
+    kept_groups = []
+    for occ in previous.occurrences:
+        places = np.where(occ.places >= 0, new_of_old[np.maximum(occ.places, 0)], PAD)
+        removed = (occ.places >= 0) & (places < 0)
+        keep = ~(removed.any(axis=1) | region[np.where(places >= 0, places, n)].any(axis=1))
+        rows = np.broadcast_to(occ.partition[keep, None], places[keep].shape)
+        filled = places[keep] >= 0
+        available[rows[filled], places[keep][filled]] = False
+        kept_groups.append((np.nonzero(keep)[0], occ.partition[keep], places[keep]))
+    repartitioned = int(available.sum())
+    found = [greedy_cover(graph, t, available, rng) for t in templates]
+    occurrences, kept = [], []
+    for template, (old_index, part, places), (new_part, new_places) in zip(templates, kept_groups, found):
+        occurrences.append(Occurrences(template, np.concatenate([part, new_part]), np.concatenate([places, new_places])))
+        kept.append(np.concatenate([old_index, np.full(new_part.size, -1, dtype=np.int64)]))
+    return PartitionUpdate(PartitionSet(n, k, tuple(occurrences)), tuple(kept), np.asarray(changed, dtype=bool), repartitioned)
