@@ -7,10 +7,7 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
-  "msg/Place.msg"
-  "msg/Edge.msg"
   "msg/TopologicalMap.msg"
-  "msg/PlaceBelief.msg"
   "msg/SemanticMap.msg"
   "msg/Room.msg"
   "msg/RoomAnnotations.msg"

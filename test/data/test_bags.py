@@ -299,7 +299,8 @@ def test_inconsistent_topo_map_message(tmp_path: Path) -> None:
     typestore = mt.open_typestore()
     topics = _messages(typestore)
     msg = topics[bags.TOPO_MAP_TOPIC][1]
-    msg.edges.append(typestore.types["topo_spn_msgs/msg/Edge"](a=3, b=404, cost=1.0))
+    msg.edge_a, msg.edge_b = np.append(msg.edge_a, np.uint32(3)), np.append(msg.edge_b, np.uint32(404))
+    msg.edge_cost = np.append(msg.edge_cost, np.float32(1.0))
     _write_raw_bag(tmp_path / "bag", topics, typestore)
     with pytest.raises(bags.BagError, match="invalid message content: edge 3-404 names unknown place 404"):
         bags.read_sequence_bag(tmp_path / "bag")

@@ -1,40 +1,96 @@
-"""TopoMap <-> TopologicalMap conversion, and rejection of malformed messages (no DDS needed)."""
+"""TopoMap <-> TopologicalMap / SemanticMap conversion, and rejection of malformed
+messages (no DDS needed)."""
 
 from __future__ import annotations
 
+import array
 import math
 
+import numpy as np
 import pytest
-from topo_spn_msgs.msg import Edge
 
+from topo_spn.data.msg_types import semantic_map_from_msg
 from topo_spn.graph.examples import example_map
-from topo_spn.graph.topo_map import maps_close
-from topo_spn.ros.conversions import MessageError, msg_to_topo_map, topo_map_to_msg
+from topo_spn.graph.topo_map import Place, maps_close
+from topo_spn.models.loading import Beliefs
+from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg, topo_map_to_msg
 
 
 def test_round_trip_preserves_the_map():
     topo_map = example_map()
+    topo_map.update_place(Place(3, topo_map.places[3].x, topo_map.places[3].y, evidence=np.array([0.1, 0.2, 0.3, 0.4])))
     msg = topo_map_to_msg(topo_map)
     assert msg.header.frame_id == "map"
-    assert len(msg.places) == 7 and len(msg.edges) == 7
+    assert len(msg.place_ids) == 7 and len(msg.edge_a) == 7
+    assert len(msg.place_evidence) == 7 * 4 and list(msg.place_has_evidence) == [int(p.evidence is not None) for p in topo_map.places.values()]
     back = msg_to_topo_map(msg)
     assert maps_close(topo_map, back)
     assert back.revision == topo_map.revision
+    plain = example_map()
+    for p in list(plain.places.values()):
+        plain.update_place(Place(p.id, p.x, p.y, p.placeholder, p.category))
+    without = topo_map_to_msg(plain)  # no place has evidence: both arrays empty
+    assert len(without.place_evidence) == 0 and len(without.place_has_evidence) == 0
+    assert maps_close(plain, msg_to_topo_map(without))
+
+
+def _append(field: str, value) -> callable:
+    return lambda m: getattr(m, field).append(value)
 
 
 @pytest.mark.parametrize(
     ("corrupt", "reason"),
     [
-        (lambda m: m.edges.append(Edge(a=1, b=99, cost=1.0)), "unknown place 99"),
-        (lambda m: setattr(m.places[0].position, "x", math.nan), "non-finite position"),
-        (lambda m: setattr(m.places[1], "category", "KITCHEN"), "unknown category 'KITCHEN'"),
-        (lambda m: setattr(m.places[2], "evidence", [0.5, 0.5]), "2 evidence values for 4 categories"),
-        (lambda m: m.places.append(m.places[0]), "already exists"),
-        (lambda m: m.edges.append(Edge(a=3, b=3, cost=0.0)), "self-loop"),
+        (lambda m: (_append("edge_a", 1)(m), _append("edge_b", 99)(m), _append("edge_cost", 1.0)(m)), "unknown place 99"),
+        (lambda m: m.place_x.__setitem__(0, math.nan), "non-finite position"),
+        (lambda m: m.place_category.__setitem__(1, 7), "category index 7 of 4 categories"),
+        (lambda m: setattr(m, "place_evidence", array.array("f", [0.5, 0.5])), "place_evidence 2 values"),
+        (lambda m: m.place_ids.__setitem__(1, m.place_ids[0]), "already exists"),
+        (lambda m: (_append("edge_a", 3)(m), _append("edge_b", 3)(m), _append("edge_cost", 0.0)(m)), "self-loop"),
+        (lambda m: m.place_y.pop(), "place_y has 6 entries for 7 places"),
+        (lambda m: m.edge_cost.pop(), "edge_a, edge_b and edge_cost have 7, 7 and 6 entries"),
+        (lambda m: m.edge_cost.__setitem__(0, -1.0), "invalid cost"),
     ],
 )
 def test_malformed_messages_are_rejected_with_the_reason(corrupt, reason):
     msg = topo_map_to_msg(example_map())
+    if reason.startswith("place_evidence"):
+        msg.place_has_evidence = array.array("B", [0] * 7)
+        reason = "place_has_evidence has 7 entries and place_evidence 2 values"
     corrupt(msg)
     with pytest.raises(MessageError, match=reason):
         msg_to_topo_map(msg)
+
+
+def test_arrays_from_a_message_equal_the_arrays_the_map_builds_itself():
+    """``TopoMap.from_arrays`` (the reader's fast path) sets the map's dense arrays itself:
+    they must be exactly what building them from its dicts gives, repeated edges included."""
+    rng = np.random.default_rng(0)
+    topo_map = example_map()
+    msg = topo_map_to_msg(topo_map)
+    order = rng.permutation(len(msg.edge_a))  # edges in another order, one of them twice
+    for name in ("edge_a", "edge_b", "edge_cost"):
+        values = list(getattr(msg, name))
+        setattr(msg, name, array.array(getattr(msg, name).typecode, [values[i] for i in order] + [values[order[0]]]))
+    msg.edge_cost[-1] = 9.5  # the repeat re-costs the edge
+    read = msg_to_topo_map(msg)
+    fast = read.arrays()
+    read._arrays = None
+    slow = read.arrays()
+    for field in ("ids", "positions", "placeholder", "category_index", "evidence", "has_evidence", "edges", "costs"):
+        np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field), err_msg=field)
+    assert 9.5 in fast.costs.tolist()
+
+
+def test_semantic_map_carries_the_beliefs_as_arrays():
+    topo_map = example_map()
+    source = topo_map_to_msg(topo_map)
+    ids = np.array(list(topo_map.places))
+    marginals = np.full((7, 4), 0.25)
+    mpe = ["DW", "CR", None, "1PO", "2PO", "CR", "CR"]
+    beliefs = Beliefs(ids, topo_map.categories, marginals, mpe, np.arange(7.0), -3.5, 0.5)
+    answer = semantic_map_from_msg(semantic_map_msg(source, beliefs, "template"))
+    np.testing.assert_array_equal(answer.place_ids, ids)
+    np.testing.assert_allclose(answer.probabilities, marginals)
+    assert answer.most_likely == mpe and answer.categories == topo_map.categories
+    np.testing.assert_allclose(answer.place_novelty, np.arange(7.0))

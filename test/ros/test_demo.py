@@ -10,7 +10,7 @@ import numpy as np
 from processes import run_python
 
 from topo_spn.data.bags import read_topics
-from topo_spn.data.msg_types import open_typestore
+from topo_spn.data.msg_types import open_typestore, semantic_map_from_msg
 from topo_spn.demo.report import RECORDED_TOPICS
 
 
@@ -48,11 +48,11 @@ def _check_recorded_beliefs(recorded) -> None:
     assert answers
     for answer in answers[-5:]:
         topo_map = maps[answer.map_revision]
-        assert [b.id for b in answer.places] == [p.id for p in topo_map.places]
-        assert any(p.placeholder for p in topo_map.places)
-        probabilities = np.array([b.probabilities for b in answer.places])
-        np.testing.assert_allclose(probabilities.sum(axis=1), 1.0, atol=1e-4)
-        for place, belief in zip(topo_map.places, answer.places):
-            if place.category and not place.placeholder:
-                assert belief.most_likely == place.category
+        beliefs = semantic_map_from_msg(answer)
+        assert beliefs.place_ids.tolist() == list(topo_map.place_ids)
+        assert any(topo_map.place_placeholder)
+        np.testing.assert_allclose(beliefs.probabilities.sum(axis=1), 1.0, atol=1e-4)
+        for i, (category, placeholder) in enumerate(zip(topo_map.place_category, topo_map.place_placeholder)):
+            if category >= 0 and not placeholder:
+                assert beliefs.most_likely[i] == topo_map.categories[category]
         assert math.isfinite(answer.log_likelihood) and 0.0 <= answer.novelty <= 1.0

@@ -3,6 +3,7 @@ bursts, rejection of bad maps, and a missing model reported without dying."""
 
 from __future__ import annotations
 
+import array
 import math
 import time
 
@@ -15,12 +16,14 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from ros_client import Client
 from std_msgs.msg import Float64
-from topo_spn_msgs.msg import Edge, SemanticMap, TopologicalMap
+from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
+from topo_spn.data.growing import growing_revisions
+from topo_spn.data.msg_types import semantic_map_from_msg
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.examples import example_map
-from topo_spn.graph.topo_map import disjoint_union
+from topo_spn.graph.topo_map import TopoMap, disjoint_union
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.ros.conversions import topo_map_to_msg
@@ -79,17 +82,18 @@ def test_beliefs_of_a_published_map(ros_env, model_path):
     assert late[-1].map_revision == msg.revision
     assert answer.header.frame_id == "map" and answer.method == "template"
     assert list(answer.categories) == ["DW", "CR", "1PO", "2PO"]
-    assert [b.id for b in answer.places] == list(topo_map.places)
-    probabilities = np.array([list(b.probabilities) for b in answer.places])
+    beliefs = semantic_map_from_msg(answer)
+    assert beliefs.place_ids.tolist() == list(topo_map.places)
+    probabilities = beliefs.probabilities
     np.testing.assert_allclose(probabilities.sum(axis=1), 1.0, atol=1e-5)
-    for belief, place in zip(answer.places, topo_map.places.values()):
+    for i, place in enumerate(topo_map.places.values()):
         if place.category is not None and not place.placeholder:
-            assert belief.most_likely == place.category, "observed categories clamp"
-            assert probabilities[answer.places.index(belief), answer.categories.index(place.category)] == pytest.approx(1.0)
-            assert math.isfinite(belief.novelty)
+            assert beliefs.most_likely[i] == place.category, "observed categories clamp"
+            assert probabilities[i, answer.categories.index(place.category)] == pytest.approx(1.0)
+            assert math.isfinite(beliefs.place_novelty[i])
         else:
-            assert belief.most_likely in answer.categories
-            assert math.isnan(belief.novelty)
+            assert beliefs.most_likely[i] in answer.categories
+            assert math.isnan(beliefs.place_novelty[i])
     assert math.isfinite(answer.log_likelihood) and answer.log_likelihood < 0
     assert 0.0 <= answer.novelty <= 1.0 and novelty[-1].data == pytest.approx(answer.novelty)
 
@@ -106,9 +110,12 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
             first = topo_map_to_msg(big)
             first.revision = 1
             _publish_until_answered(client, publisher, first, answers)
+            # 50 maps within one second, a robot's map growing by 1-3 places each time: every
+            # one changes the structure (a republished map would be answered from its cache)
+            growing = list(growing_revisions(big, np.random.default_rng(0), first=len(big) - 120))[-50:]
             burst = []
-            for revision in range(2, 52):  # 50 maps within one second
-                msg = topo_map_to_msg(big)
+            for revision, topo_map in enumerate(growing, start=2):
+                msg = topo_map_to_msg(topo_map)
                 msg.revision = revision
                 burst.append(msg)
             start = time.monotonic()
@@ -117,7 +124,7 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
                 client.executor.spin_once(timeout_sec=0.0)
                 time.sleep(max(0.0, start + 0.02 * (msg.revision - 1) - time.monotonic()))
             client.spin_until(lambda: any(a.map_revision == 51 for a in answers), 60, "beliefs of the newest map")
-            client.spin_until(lambda: any(_coalesced(d) > 0 for d in diagnostics), 10, "diagnostics")
+            client.spin_until(lambda: any(_stat(d, "maps_coalesced") > 0 for d in diagnostics), 10, "diagnostics")
             time.sleep(1.0)
             client.executor.spin_once(timeout_sec=0.1)
         finally:
@@ -125,24 +132,30 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
     answered = {a.map_revision for a in answers} - {1}
     assert 51 in answered
     assert len(answered) < 25, f"{len(answered)} of 50 maps processed: stale maps were queued"
-    assert len(answers[-1].places) == len(big)
+    assert len(answers[-1].place_ids) == len(growing[-1]) == len(big)
 
 
-def _coalesced(diagnostic: DiagnosticArray) -> int:
+def _stat(diagnostic: DiagnosticArray, key: str) -> int:
     values = {kv.key: kv.value for kv in diagnostic.status[0].values}
-    return int(values.get("maps_coalesced", 0))
+    return int(values.get(key, 0))
 
 
 def _bad_messages() -> dict[str, TopologicalMap]:
     bad_edge = topo_map_to_msg(example_map())
-    bad_edge.edges.append(Edge(a=1, b=404, cost=1.0))
+    bad_edge.edge_a.append(1)
+    bad_edge.edge_b.append(404)
+    bad_edge.edge_cost.append(1.0)
     nan = topo_map_to_msg(example_map())
-    nan.places[2].position.y = float("nan")
-    empty = topo_map_to_msg(example_map())
-    empty.places, empty.edges = [], []
+    nan.place_y[2] = float("nan")
+    empty = topo_map_to_msg(TopoMap(example_map().categories))
     evidence = topo_map_to_msg(example_map())
-    evidence.places[4].evidence = [0.5, 0.5, 0.0]
-    return {"unknown place 404": bad_edge, "non-finite position": nan, "no places": empty, "3 evidence values for 4": evidence}
+    evidence.place_evidence = array.array("f", [0.5, 0.5, 0.0])
+    return {
+        "unknown place 404": bad_edge,
+        "non-finite position": nan,
+        "no places": empty,
+        "place_evidence 3 values for 7 places x 4": evidence,
+    }
 
 
 def test_bad_maps_are_rejected_and_the_node_keeps_working(ros_env, model_path):
@@ -152,12 +165,14 @@ def test_bad_maps_are_rejected_and_the_node_keeps_working(ros_env, model_path):
         client = Client()
         try:
             answers = client.collect(SemanticMap, "/semantic_map", LATCHED)
+            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
             publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
             client.spin_until(lambda: publisher.get_subscription_count() > 0, 30, "the node's subscription")
-            for revision, msg in enumerate(bad.values(), start=10):
+            for count, (revision, msg) in enumerate(enumerate(bad.values(), start=10), start=1):
                 msg.revision = revision
                 publisher.publish(msg)
-                time.sleep(0.3)  # one at a time: each must be rejected, not coalesced away
+                # one at a time: each must be rejected, not coalesced away
+                client.spin_until(lambda: any(_stat(d, "maps_rejected") >= count for d in diagnostics), 20, f"rejection {count}")
             good = topo_map_to_msg(example_map())
             good.revision = 99
             _publish_until_answered(client, publisher, good, answers)

@@ -142,4 +142,4 @@ def test_odometry_poses_drive_the_mapper_when_enabled(ros_env, floor_bag):
         finally:
             client.close()
         assert mapper.poll() is None
-    assert maps and len(maps[-1].places) > 0
+    assert maps and len(maps[-1].place_ids) > 0

@@ -20,20 +20,25 @@ TOPIC = "/roundtrip/topo_map"
 
 def _expected_fields() -> dict:
     topo_map = example_map()
+    places = list(topo_map.places.values())
+    index = {name: i for i, name in enumerate(topo_map.categories)}
+    with_evidence = any(p.evidence is not None for p in places)
+    edges = topo_map.edges()
     return {
         "revision": topo_map.revision,
         "categories": list(topo_map.categories),
-        "places": [
-            {
-                "id": p.id,
-                "position": {"x": p.x, "y": p.y, "z": 0.0},
-                "placeholder": p.placeholder,
-                "category": p.category or "",
-                "evidence": [] if p.evidence is None else list(p.evidence),
-            }
-            for p in topo_map.places.values()
-        ],
-        "edges": [{"a": a, "b": b, "cost": cost} for a, b, cost in topo_map.edges()],
+        "place_ids": [p.id for p in places],
+        "place_x": [p.x for p in places],
+        "place_y": [p.y for p in places],
+        "place_placeholder": [int(p.placeholder) for p in places],
+        "place_category": [index.get(p.category, -1) for p in places],
+        "place_has_evidence": [int(p.evidence is not None) for p in places] if with_evidence else [],
+        "place_evidence": [
+            float(v) for p in places for v in (p.evidence if p.evidence is not None else [1.0] * len(index))
+        ] if with_evidence else [],
+        "edge_a": [a for a, _, _ in edges],
+        "edge_b": [b for _, b, _ in edges],
+        "edge_cost": [cost for _, _, cost in edges],
     }
 
 

@@ -14,6 +14,7 @@ back as the float64 nearest to the stored float32.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,19 +25,11 @@ from rosbags.typesys.store import Typestore
 from topo_spn.config_files import REPO_ROOT, install_prefixes
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Room
-from topo_spn.graph.topo_map import Place, TopoMap
+from topo_spn.graph.topo_map import MapArrays, TopoMap, TopoMapError
 
 MSG_PACKAGE = "topo_spn_msgs"
 # Registration order: a type's dependencies come before it.
-MSG_NAMES: tuple[str, ...] = (
-    "Edge",
-    "Place",
-    "TopologicalMap",
-    "Room",
-    "RoomAnnotations",
-    "PlaceBelief",
-    "SemanticMap",
-)
+MSG_NAMES: tuple[str, ...] = ("TopologicalMap", "Room", "RoomAnnotations", "SemanticMap")
 
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 POSE_WITH_COVARIANCE_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
@@ -176,58 +169,102 @@ def pose_from_msg(msg: Any) -> tuple[float, float, float, float]:
 
 
 # ---------------------------------------------------------------------- topological map
+def topo_map_fields(topo_map: TopoMap) -> dict[str, Any]:
+    """The array fields of a TopologicalMap message for a map (numpy arrays of the
+    message's element types, one entry per place or edge; see the .msg file); place ids
+    must fit the message's uint32."""
+    arrays = topo_map.arrays()
+    if arrays.ids.size and not (0 <= arrays.ids.min() and arrays.ids.max() < 2**32):
+        bad = arrays.ids[(arrays.ids < 0) | (arrays.ids >= 2**32)]
+        raise ValueError(f"place ids {bad[:5].tolist()} do not fit a uint32 message field")
+    with_evidence = bool(arrays.has_evidence.any())
+    return {
+        "revision": int(topo_map.revision),
+        "categories": list(topo_map.categories),
+        "place_ids": arrays.ids.astype(np.uint32),
+        "place_x": arrays.positions[:, 0].astype(np.float64),
+        "place_y": arrays.positions[:, 1].astype(np.float64),
+        "place_placeholder": arrays.placeholder.astype(np.uint8),
+        "place_category": arrays.category_index.astype(np.int32),
+        "place_has_evidence": arrays.has_evidence.astype(np.uint8) if with_evidence else np.zeros(0, np.uint8),
+        "place_evidence": arrays.evidence.astype(np.float32).ravel() if with_evidence else np.zeros(0, np.float32),
+        "edge_a": arrays.ids[arrays.edges[:, 0]].astype(np.uint32),
+        "edge_b": arrays.ids[arrays.edges[:, 1]].astype(np.uint32),
+        "edge_cost": arrays.costs.astype(np.float32),
+    }
+
+
 def topo_map_to_msg(typestore: Typestore, topo_map: TopoMap, t: float = 0.0) -> Any:
-    """TopologicalMap message of a map; place ids must fit the message's uint32."""
-    if bad := [pid for pid in topo_map.places if not 0 <= pid < 2**32]:
-        raise ValueError(f"place ids {bad[:5]} do not fit a uint32 message field")
-    types = typestore.types
-    point, place_type, edge_type = (
-        types["geometry_msgs/msg/Point"],
-        types[f"{MSG_PACKAGE}/msg/Place"],
-        types[f"{MSG_PACKAGE}/msg/Edge"],
-    )
-    places = [
-        place_type(
-            id=p.id,
-            position=point(x=float(p.x), y=float(p.y), z=0.0),
-            placeholder=bool(p.placeholder),
-            category=p.category or "",
-            evidence=np.zeros(0, np.float32) if p.evidence is None else np.asarray(p.evidence, np.float32),
-        )
-        for p in topo_map.places.values()
-    ]
-    edges = [edge_type(a=a, b=b, cost=cost) for a, b, cost in topo_map.edges()]
-    return types[TOPOLOGICAL_MAP](
-        header=header(typestore, t),
-        revision=topo_map.revision,
-        categories=list(topo_map.categories),
-        places=places,
-        edges=edges,
-    )
+    """TopologicalMap message of a map (rosbags)."""
+    return typestore.types[TOPOLOGICAL_MAP](header=header(typestore, t), **topo_map_fields(topo_map))
 
 
 def topo_map_from_msg(msg: Any) -> TopoMap:
     """TopoMap of a TopologicalMap message; its revision is the message's.
 
-    Raises :class:`~topo_spn.graph.topo_map.TopoMapError` for an inconsistent message.
+    Raises :class:`~topo_spn.graph.topo_map.TopoMapError` for an inconsistent message
+    (arrays of different lengths, unknown edge ends, bad values: the first problem found).
     """
-    topo_map = TopoMap(tuple(msg.categories))
-    for p in msg.places:
-        evidence = np.asarray(p.evidence, dtype=np.float64)
-        topo_map.add_place(
-            Place(
-                id=int(p.id),
-                x=float(p.position.x),
-                y=float(p.position.y),
-                placeholder=bool(p.placeholder),
-                category=p.category or None,
-                evidence=evidence if evidence.size else None,
-            )
+    categories = tuple(msg.categories)
+    ids = np.asarray(msg.place_ids, dtype=np.int64)
+    n, c = ids.size, len(categories)
+    for name in ("place_x", "place_y", "place_placeholder", "place_category"):
+        if len(getattr(msg, name)) != n:
+            raise TopoMapError(f"{name} has {len(getattr(msg, name))} entries for {n} places")
+    has_evidence = np.asarray(msg.place_has_evidence, dtype=bool)
+    evidence = np.asarray(msg.place_evidence, dtype=np.float64)
+    if has_evidence.size == 0 and evidence.size == 0:
+        has_evidence, evidence = np.zeros(n, dtype=bool), np.ones((n, c))
+    elif has_evidence.size != n or evidence.size != n * c:
+        raise TopoMapError(
+            f"place_has_evidence has {has_evidence.size} entries and place_evidence {evidence.size} values"
+            f" for {n} places x {c} categories (both empty when no place has evidence)"
         )
-    for e in msg.edges:
-        topo_map.add_edge(int(e.a), int(e.b), float(e.cost))
-    topo_map.revision = int(msg.revision)
-    return topo_map
+    if not len(msg.edge_a) == len(msg.edge_b) == len(msg.edge_cost):
+        raise TopoMapError(f"edge_a, edge_b and edge_cost have {len(msg.edge_a)}, {len(msg.edge_b)} and {len(msg.edge_cost)} entries")
+    edge_ids = np.stack([np.asarray(msg.edge_a, dtype=np.int64), np.asarray(msg.edge_b, dtype=np.int64)], axis=1).reshape(-1, 2)
+    arrays = MapArrays(
+        ids=ids,
+        positions=np.stack([np.asarray(msg.place_x, dtype=np.float64), np.asarray(msg.place_y, dtype=np.float64)], axis=1),
+        placeholder=np.asarray(msg.place_placeholder, dtype=bool),
+        category_index=np.asarray(msg.place_category, dtype=np.int64),
+        evidence=evidence.reshape(n, c),
+        has_evidence=has_evidence,
+        edges=np.zeros((0, 2), dtype=np.int64),
+        costs=np.asarray(msg.edge_cost, dtype=np.float64),
+    )
+    return TopoMap.from_arrays(categories, arrays, edge_ids, revision=int(msg.revision))
+
+
+@dataclass(frozen=True)
+class SemanticMapArrays:
+    """A SemanticMap's per-place content: ``place_ids`` [N], ``probabilities`` [N, C] over
+    ``categories``, ``most_likely`` [N] the MPE category names (None: none) and
+    ``place_novelty`` [N]."""
+
+    place_ids: np.ndarray
+    categories: tuple[str, ...]
+    probabilities: np.ndarray
+    most_likely: list[str | None]
+    place_novelty: np.ndarray
+
+    def most_likely_by_id(self) -> dict[int, str | None]:
+        return dict(zip(self.place_ids.tolist(), self.most_likely))
+
+
+def semantic_map_from_msg(msg: Any) -> SemanticMapArrays:
+    """The arrays of a SemanticMap message; ``ValueError`` if their lengths disagree."""
+    categories = tuple(msg.categories)
+    ids = np.asarray(msg.place_ids, dtype=np.int64)
+    n, c = ids.size, len(categories)
+    probabilities = np.asarray(msg.probabilities, dtype=np.float64)
+    if probabilities.size != n * c or len(msg.most_likely) != n or len(msg.place_novelty) != n:
+        raise ValueError(
+            f"SemanticMap with {n} places and {c} categories has {probabilities.size} probabilities, "
+            f"{len(msg.most_likely)} most_likely and {len(msg.place_novelty)} place_novelty entries"
+        )
+    most_likely = [categories[i] if 0 <= i < c else None for i in np.asarray(msg.most_likely, dtype=np.int64).tolist()]
+    return SemanticMapArrays(ids, categories, probabilities.reshape(n, c), most_likely, np.asarray(msg.place_novelty, dtype=np.float64))
 
 
 # ---------------------------------------------------------------------- rooms

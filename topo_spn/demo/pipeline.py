@@ -160,7 +160,7 @@ def run_demo(config: DemoConfig) -> DemoReport:
 def _draw(recording: Recording, floor, path: Path) -> None:
     """PNG of the last map, places coloured by their category in the MPE completion."""
     final_map, answer = recording.final()
-    mpe = {b.id: b.most_likely or None for b in answer.places}
+    mpe = answer.most_likely_by_id()
     categories = [mpe.get(pid, place.category) for pid, place in final_map.places.items()]
     draw_mapped_floor(floor.grid, final_map, path, path=floor.poses[:, 1:3],
                       title=f"{floor.name}: MPE completion (rings: placeholders)", categories=categories)

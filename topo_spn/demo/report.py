@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from topo_spn.data.bags import BagError, read_timed_topics
-from topo_spn.data.msg_types import TOPOLOGICAL_MAP, open_typestore, topo_map_from_msg
+from topo_spn.data.msg_types import TOPOLOGICAL_MAP, SemanticMapArrays, open_typestore, semantic_map_from_msg, topo_map_from_msg
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.categories import CategorySet
 from topo_spn.graph.topo_map import TopoMap
@@ -90,11 +90,11 @@ class Recording:
             raise BagError(f"{recorded}: the demo recorded {len(maps)} maps and {len(beliefs)} semantic maps; expected both")
         return cls(maps, beliefs)
 
-    def final(self) -> tuple[TopoMap, Any]:
+    def final(self) -> tuple[TopoMap, SemanticMapArrays]:
         """The final map, and the SemanticMap answering its revision, else the last one."""
         last = self.maps[-1][1]
         answer = next((m for _, m in reversed(self.beliefs) if m.map_revision == last.revision), self.beliefs[-1][1])
-        return topo_map_from_msg(last), answer
+        return topo_map_from_msg(last), semantic_map_from_msg(answer)
 
 
 def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, model: LoadedModel, partitions: int) -> DemoReport:
@@ -105,7 +105,7 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
     final_map, final_beliefs = recording.final()
     truth = ground_truth(final_map, floor, category_set)
     arrays = final_map.arrays()
-    mpe = {b.id: b.most_likely for b in final_beliefs.places}
+    mpe = final_beliefs.most_likely_by_id()
     scored = [(pid, t) for pid, t, ph in zip(arrays.ids, truth, arrays.placeholder) if ph and t is not None]
     observed = [p.category for p in final_map.places.values() if p.category is not None]
     majority = statistics.mode(observed) if observed else None

@@ -222,6 +222,90 @@ class TopoMap:
             costs=np.array([cost for _, _, cost in edge_list], dtype=np.float64),
         )
 
+    @classmethod
+    def from_arrays(
+        cls,
+        categories: tuple[str, ...],
+        arrays: MapArrays,
+        edge_ids: np.ndarray,
+        revision: int = 0,
+    ) -> TopoMap:
+        """A map from dense arrays (``arrays.edges`` and ``.costs`` are ignored: ``edge_ids``
+        [E, 2] names the ends by place id, ``arrays.costs`` gives their costs), checked as
+        :meth:`add_place` and :meth:`add_edge` check one at a time: what a message of
+        10,000 places needs without 10,000 interpreter steps of checks. The result's
+        :meth:`arrays` are ready (no rebuild); a repeated edge keeps its last cost.
+
+        Raises :class:`TopoMapError` with the first problem found."""
+        topo_map = cls(categories, revision=revision)
+        n, c = arrays.ids.shape[0], len(topo_map.categories)
+        ids = np.asarray(arrays.ids, dtype=np.int64)
+        positions = np.asarray(arrays.positions, dtype=np.float64).reshape(n, 2)
+        category_index = np.asarray(arrays.category_index, dtype=np.int64)
+        evidence = np.asarray(arrays.evidence, dtype=np.float64).reshape(n, c)
+        has_evidence = np.asarray(arrays.has_evidence, dtype=bool)
+        order = np.argsort(ids, kind="stable")
+        if n and np.any(repeated := ids[order][1:] == ids[order][:-1]):
+            raise TopoMapError(f"place {ids[order][1:][repeated][0]} already exists")
+        if not np.isfinite(positions).all():
+            bad = int(np.nonzero(~np.isfinite(positions).all(axis=1))[0][0])
+            raise TopoMapError(f"place {ids[bad]} has a non-finite position ({positions[bad, 0]}, {positions[bad, 1]})")
+        if np.any(bad_category := (category_index < -1) | (category_index >= c)):
+            raise TopoMapError(f"place {ids[bad_category][0]} has category index {category_index[bad_category][0]} of {c} categories")
+        rows = evidence[has_evidence]
+        bad_evidence = ~np.isfinite(rows).all(axis=1) | (rows < 0).any(axis=1) | ~(rows > 0).any(axis=1)
+        if bad_evidence.any():
+            raise TopoMapError(f"place {ids[has_evidence][bad_evidence][0]} evidence must be finite, >= 0 and not all zero")
+        edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1, 2)
+        costs = np.asarray(arrays.costs, dtype=np.float64)
+        position = np.searchsorted(ids[order], edge_ids) if n else np.zeros(edge_ids.shape, dtype=np.int64)
+        position = np.minimum(position, max(n - 1, 0))
+        known = (ids[order][position] == edge_ids) if n else np.zeros(edge_ids.shape, dtype=bool)
+        if not known.all():
+            e = int(np.nonzero(~known.all(axis=1))[0][0])
+            end = edge_ids[e, 0] if not known[e, 0] else edge_ids[e, 1]
+            raise TopoMapError(f"edge {edge_ids[e, 0]}-{edge_ids[e, 1]} names unknown place {end}")
+        if np.any(loop := edge_ids[:, 0] == edge_ids[:, 1]):
+            raise TopoMapError(f"self-loop on place {edge_ids[loop][0, 0]}")
+        if np.any(bad_cost := ~np.isfinite(costs) | (costs < 0)):
+            e = int(np.nonzero(bad_cost)[0][0])
+            raise TopoMapError(f"edge {edge_ids[e, 0]}-{edge_ids[e, 1]} has invalid cost {costs[e]}")
+        index = order[position]  # [E, 2] place indices
+        names = topo_map.categories
+        for i in range(n):
+            place_id = int(ids[i])
+            topo_map.places[place_id] = Place(
+                place_id,
+                float(positions[i, 0]),
+                float(positions[i, 1]),
+                bool(arrays.placeholder[i]),
+                None if category_index[i] < 0 else names[category_index[i]],
+                evidence[i].copy() if has_evidence[i] else None,
+            )
+            topo_map.adjacency[place_id] = {}
+        for (a, b), cost in zip(edge_ids.tolist(), costs.tolist()):
+            topo_map.adjacency[a][b] = cost
+            topo_map.adjacency[b][a] = cost
+        # the arrays as _build_arrays orders them: edges by their smaller id's place, then
+        # in the order that place's edges were first added; each with its last cost
+        low = np.where(edge_ids[:, 0] < edge_ids[:, 1], index[:, 0], index[:, 1])
+        keys = np.minimum(index[:, 0], index[:, 1]) * (n + 1) + np.maximum(index[:, 0], index[:, 1])
+        _, first = np.unique(keys, return_index=True)
+        first = first[np.lexsort((first, low[first]))]
+        pairs = np.sort(index[first], axis=1)
+        last_cost = {int(k): cst for k, cst in zip(keys.tolist(), costs.tolist())}
+        topo_map._arrays = MapArrays(
+            ids=ids.copy(),
+            positions=positions.copy(),
+            placeholder=np.asarray(arrays.placeholder, dtype=bool).copy(),
+            category_index=category_index.copy(),
+            evidence=np.where(has_evidence[:, None], evidence, 1.0),
+            has_evidence=has_evidence.copy(),
+            edges=pairs.astype(np.int64).reshape(-1, 2),
+            costs=np.array([last_cost[int(k)] for k in keys[first].tolist()], dtype=np.float64),
+        )
+        return topo_map
+
     def copy(self) -> TopoMap:
         clone = TopoMap(self.categories, revision=self.revision)
         for p in self.places.values():

@@ -3,7 +3,8 @@
 Incoming messages come from other processes and may be malformed; ``msg_to_topo_map``
 validates everything (through the same reader the bag code uses: it only needs attribute
 access, so rclpy messages work too) and raises :class:`MessageError` with a specific reason, so a node
-can log it and keep running.
+can log it and keep running. The messages are arrays (one entry per place or edge), filled
+here from numpy arrays through ``array.array`` buffers, never element by element.
 """
 
 from __future__ import annotations
@@ -12,16 +13,23 @@ import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point
-from topo_spn_msgs.msg import Edge, Place as PlaceMsg, PlaceBelief, SemanticMap, TopologicalMap
+from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
-from topo_spn.data.msg_types import topo_map_from_msg
+from topo_spn.data.msg_types import topo_map_fields, topo_map_from_msg
 from topo_spn.graph.topo_map import TopoMap, TopoMapError
 from topo_spn.models.loading import Beliefs
+
+# array.array type codes of the messages' numeric array element types
+TYPECODES = {np.dtype(np.float64): "d", np.dtype(np.float32): "f", np.dtype(np.uint32): "I", np.dtype(np.int32): "i", np.dtype(np.uint8): "B"}
 
 
 class MessageError(ValueError):
     """A received message cannot be turned into a consistent map."""
+
+
+def as_field(values: np.ndarray) -> array.array:
+    """A numpy array as the ``array.array`` an rclpy array field takes without a copy per element."""
+    return array.array(TYPECODES[values.dtype], values.tobytes())
 
 
 def topo_map_to_msg(topo_map: TopoMap, stamp: Time | None = None, frame_id: str = "map") -> TopologicalMap:
@@ -29,19 +37,8 @@ def topo_map_to_msg(topo_map: TopoMap, stamp: Time | None = None, frame_id: str 
     msg.header.frame_id = frame_id
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.revision = int(topo_map.revision)
-    msg.categories = list(topo_map.categories)
-    msg.places = [
-        PlaceMsg(
-            id=int(p.id),
-            position=Point(x=float(p.x), y=float(p.y), z=0.0),
-            placeholder=bool(p.placeholder),
-            category=p.category or "",
-            evidence=[] if p.evidence is None else [float(v) for v in p.evidence],
-        )
-        for p in topo_map.places.values()
-    ]
-    msg.edges = [Edge(a=int(a), b=int(b), cost=float(cost)) for a, b, cost in topo_map.edges()]
+    for name, value in topo_map_fields(topo_map).items():
+        setattr(msg, name, as_field(value) if isinstance(value, np.ndarray) else value)
     return msg
 
 
@@ -59,14 +56,9 @@ def semantic_map_msg(source: TopologicalMap, beliefs: Beliefs, method: str) -> S
     msg.categories = list(beliefs.categories)
     msg.log_likelihood = float(beliefs.log_likelihood)
     msg.novelty = float(beliefs.novelty)
-    marginals = np.asarray(beliefs.marginals, dtype=np.float32)
-    msg.places = [
-        PlaceBelief(
-            id=int(place_id),
-            probabilities=array.array("f", marginals[i].tobytes()),
-            most_likely=beliefs.mpe[i] or "",
-            novelty=float(beliefs.place_novelty[i]),
-        )
-        for i, place_id in enumerate(beliefs.place_ids)
-    ]
+    index = {name: i for i, name in enumerate(beliefs.categories)}
+    msg.place_ids = as_field(np.asarray(beliefs.place_ids).astype(np.uint32))
+    msg.probabilities = as_field(np.asarray(beliefs.marginals, dtype=np.float32).ravel())
+    msg.most_likely = as_field(np.array([index.get(name, -1) for name in beliefs.mpe], dtype=np.int32))
+    msg.place_novelty = as_field(np.asarray(beliefs.place_novelty, dtype=np.float32))
     return msg

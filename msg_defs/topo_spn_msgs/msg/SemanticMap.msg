@@ -1,4 +1,7 @@
 # Beliefs over the place categories of a topological map, from an SPN.
+#
+# Laid out as arrays, one entry per place (a row of `categories` entries in
+# probabilities), in the order of the TopologicalMap's place_ids.
 
 # Header copied from the TopologicalMap it answers.
 std_msgs/Header header
@@ -6,11 +9,24 @@ std_msgs/Header header
 # TopologicalMap.revision this answers.
 uint64 map_revision
 
-# Category set that PlaceBelief.probabilities refer to, in order.
+# Category set that probabilities and most_likely refer to, in order.
 string[] categories
 
-# One belief per place and placeholder of the map.
-PlaceBelief[] places
+# Place ids (TopologicalMap.place_ids), one per place and placeholder.
+uint32[] place_ids
+
+# Posterior marginals P(category | map evidence): places x categories, row
+# after row; each row sums to 1.
+float32[] probabilities
+
+# The category of each place in the most probable completion of the whole map
+# (MPE), as an index into categories (-1: none); it need not be the argmax of
+# the place's own marginal.
+int32[] most_likely
+
+# Per-place novelty: -log P(observed category | rest of the map), nats;
+# NaN for places without an observed category.
+float32[] place_novelty
 
 # log P(observed categories and evidence) under the model, nats.
 float64 log_likelihood
