@@ -10,6 +10,7 @@ import pytest
 from topo_spn.data.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from topo_spn.graph.topo_map import TopoMap, maps_close
 from topo_spn.mapping import GridPatch, MapperConfig, MapperInputError, MapUpdate, TopologicalMapper, grid_from_flat
+from topo_spn.mapping.mapper import InputLimits, planar_rotation_problem
 from topo_spn.mapping.evaluation import edges_crossing_occupied, median_nearest_neighbour
 
 CATEGORIES = ("DW", "CR", "1PO", "2PO")
@@ -272,3 +273,20 @@ def test_config_rejects_nonsense() -> None:
         MapperConfig(exclusion_fraction=1.2)
     with pytest.raises(ValueError, match="finite"):
         MapperConfig(sigma=float("nan"))
+
+
+def test_grids_and_poses_beyond_the_limits_are_refused_with_the_reason() -> None:
+    data = [0] * 6
+    for resolution in (1e-45, 1e-4, float("nan"), 50.0):
+        with pytest.raises(MapperInputError, match="resolution"):
+            grid_from_flat(data, 3, 2, resolution, 0.0, 0.0)
+    for origin in ((1e20, 0.0), (float("nan"), 0.0), (-1e308, 1e300)):
+        with pytest.raises(MapperInputError, match="origin"):
+            grid_from_flat(data, 3, 2, 0.05, *origin)
+    with pytest.raises(MapperInputError, match="exceed the limit"):
+        grid_from_flat(data, 3, 2, 0.05, 0.0, 0.0, InputLimits(max_cells=5))
+    limits = InputLimits()
+    assert limits.pose_problem(1.0, 2.0, (0.0, 0.0, 0.6, 0.8)) is None
+    assert "not finite" in limits.pose_problem(float("nan"), 0.0, (0.0, 0.0, 0.0, 1.0))
+    assert "not a unit quaternion" in limits.pose_problem(0.0, 0.0, (0.0, 0.0, 0.0, 0.0))
+    assert "rolls or pitches" in planar_rotation_problem((0.7071068, 0.0, 0.0, 0.7071068))

@@ -4,6 +4,7 @@ the cross-fitted novelty calibration puts a new floor like the training floors m
 from __future__ import annotations
 
 import math
+import os
 
 import pytest
 import torch
@@ -48,3 +49,30 @@ def test_cross_fitted_calibration_scores_a_new_floor_mid_range():
     # Held-in likelihoods are optimistic: the same new floor looks more novel against them.
     assert in_sample.calibration.reference.mean() > crossed.calibration.reference.mean()
     assert crossed.infer(new).novelty < 0.95
+
+
+def test_an_out_that_would_destroy_an_input_or_is_a_folder_is_refused_before_any_work(bags, tmp_path, capsys):
+    metadata = bags[0] / "metadata.yaml"
+    before = metadata.read_bytes()
+    for out, reason in ((metadata, "lies in the input"), (bags[0] / "x.mcap", "lies in the input"), (tmp_path, "is a directory")):
+        assert main(["train", str(bags[0].parent), "--out", str(out), "--no-progress"]) == 2
+        assert reason in capsys.readouterr().err
+    assert metadata.read_bytes() == before
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_save(tmp_path):
+    """A temporary that a kill -9 left (its process is gone) is cleaned on the next save of
+    the same file; one of a live writer (this process) is kept."""
+    import subprocess
+    import sys
+
+    from topo_spn.spn.io import remove_stale_temporaries
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True, check=True)
+    target = tmp_path / "model.tspn"
+    stale = tmp_path / f".model.tspn.{dead.stdout.strip()}.abcd.tmp"
+    live = tmp_path / f".model.tspn.{os.getpid()}.efgh.tmp"
+    stale.write_bytes(b"partial")
+    live.write_bytes(b"in progress")
+    remove_stale_temporaries(target)
+    assert not stale.exists() and live.exists()

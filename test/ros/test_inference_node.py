@@ -185,7 +185,7 @@ def test_bad_maps_are_rejected_and_the_node_keeps_working(ros_env, model_path):
         assert reason in err, f"no log line for {reason!r}:\n{err}"
 
 
-def test_missing_model_is_reported_and_a_good_one_can_be_set_at_run_time(ros_env, model_path, tmp_path):
+def test_missing_model_is_reported_a_good_one_can_be_set_and_a_bad_one_is_refused_at_run_time(ros_env, model_path, tmp_path):
     missing = tmp_path / "nope.tspn"
     with process_group(ros_env) as group:
         node = _start_node(group, f"model_path:={missing}")
@@ -211,6 +211,20 @@ def test_missing_model_is_reported_and_a_good_one_can_be_set_at_run_time(ros_env
             result = future.result().results[0]
             assert not result.successful and "method must be one of template, place_grid" in result.reason
             client.spin_until(lambda: len(answers) > 0, 30, "beliefs once the model is set")
+            corrupt = tmp_path / "corrupt.tspn"
+            data = bytearray(model_path.read_bytes())
+            data[len(data) // 2] ^= 0xFF
+            corrupt.write_bytes(bytes(data))
+            for bad_path, reason in ((corrupt, "not a usable template model"), (tmp_path, "is a directory"), ("/dev/null", "not a regular file")):
+                value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(bad_path))
+                future = setter.call_async(SetParameters.Request(parameters=[Parameter(name="model_path", value=value)]))
+                client.spin_until(future.done, 20, "set_parameters")
+                result = future.result().results[0]
+                assert not result.successful and reason in result.reason, result.reason
+            again = topo_map_to_msg(example_map())
+            again.revision = 77
+            publisher.publish(again)  # still answered: the working model was kept
+            client.spin_until(lambda: any(a.map_revision == 77 for a in answers), 30, "beliefs under the kept model")
         finally:
             client.close()
         assert node.poll() is None

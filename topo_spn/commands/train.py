@@ -46,6 +46,19 @@ def find_bags(paths: list[Path]) -> list[Path]:
     return bags
 
 
+def out_problem(out: Path, inputs: list[Path]) -> str | None:
+    """Why ``out`` cannot be the model file: a folder, or inside an input bag or data folder
+    (``inputs``), which writing the model would destroy. Checked before any work."""
+    if out.is_dir():
+        return f"--out {out} is a directory; give a file path such as {out / 'model.tspn'}"
+    target = out.resolve()
+    for source in inputs:
+        source = source.resolve()
+        if target == source or source in target.parents:
+            return f"--out {out} lies in the input {source}: writing the model would destroy it"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from topo_spn.data.bags import BagError, read_sequence_bag
     from topo_spn.data.cold import ColdFormatError, find_cold_sequences, load_cold_topo_map
@@ -58,12 +71,20 @@ def run(args: argparse.Namespace) -> int:
 
     place_grid = args.method == "place_grid"
     try:
+        bags = find_bags(args.bags)
+    except FileNotFoundError as exc:
+        print(f"train: {exc}", file=sys.stderr)
+        return 1
+    if (problem := out_problem(args.out, [*bags, *([args.cold] if args.cold is not None else [])])) is not None:
+        print(f"train: {problem}", file=sys.stderr)
+        return 2
+    try:
         if place_grid:
             settings = PlaceGridSettings.from_yaml(args.config or place_grid_settings_path())
         else:
             settings = TrainingSettings.from_yaml(args.config or default_settings_path())
         category_set = load_category_set(settings.data.categories)
-        raw = [read_sequence_bag(bag).topo_map for bag in find_bags(args.bags)]
+        raw = [read_sequence_bag(bag).topo_map for bag in bags]
         if args.cold is not None:
             raw += [load_cold_topo_map(files) for files in find_cold_sequences(args.cold, args.building)]
         if not raw:

@@ -72,21 +72,76 @@ class GridPatch:
     grid: OccupancyGrid
 
 
+@dataclass(frozen=True)
+class InputLimits:
+    """What the mapper accepts from other processes (defaults far beyond real buildings).
+
+    Why: the analysis window is ``window_size / resolution`` cells a side, so a grid that
+    claims 1e-4 m cells asked for 14.6 GiB, and origins of 1e20 m overflowed the cell
+    arithmetic; a 20,000 x 20,000 grid is real but held 8 GB of temporaries."""
+
+    min_resolution: float = 0.005  # m per cell
+    max_resolution: float = 1.0
+    max_cells: int = 400_000_000  # 20,000 x 20,000
+    max_coordinate: float = 1e6  # m: |origin|, grid extent and poses
+
+    def grid_problem(self, width: int, height: int, resolution: float, origin_x: float, origin_y: float) -> str | None:
+        if not (math.isfinite(resolution) and self.min_resolution <= resolution <= self.max_resolution):
+            return f"resolution {resolution} m is outside [{self.min_resolution}, {self.max_resolution}] m"
+        if width * height > self.max_cells:
+            return f"{width} x {height} cells exceed the limit of {self.max_cells}"
+        corners = (origin_x, origin_y, origin_x + width * resolution, origin_y + height * resolution)
+        if not all(math.isfinite(v) and abs(v) <= self.max_coordinate for v in corners):
+            return f"grid origin ({origin_x}, {origin_y}) or extent lies beyond {self.max_coordinate} m"
+        return None
+
+    def pose_problem(self, x: float, y: float, orientation: tuple[float, float, float, float]) -> str | None:
+        """Why a pose (position, quaternion x, y, z, w) is unusable: not finite, too far, or
+        a quaternion that is not a unit rotation about z (a planar robot's)."""
+        if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= self.max_coordinate and abs(y) <= self.max_coordinate):
+            return f"position ({x}, {y}) is not finite or beyond {self.max_coordinate} m"
+        return planar_rotation_problem(orientation)
+
+
+def planar_rotation_problem(q: tuple[float, float, float, float], tolerance: float = 1e-3) -> str | None:
+    """Why quaternion ``q`` (x, y, z, w) is not a unit rotation about the z axis, or None."""
+    if not all(math.isfinite(v) for v in q):
+        return f"orientation {q} is not finite"
+    norm = math.sqrt(sum(v * v for v in q))
+    if abs(norm - 1.0) > tolerance:
+        return f"orientation {q} is not a unit quaternion (norm {norm:.4g})"
+    if abs(q[0]) > tolerance or abs(q[1]) > tolerance:
+        return f"orientation {q} rolls or pitches: a planar pose rotates about z only"
+    return None
+
+
 def grid_from_flat(
-    data: Sequence[int] | np.ndarray, width: int, height: int, resolution: float, origin_x: float, origin_y: float
+    data: Sequence[int] | np.ndarray,
+    width: int,
+    height: int,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+    limits: InputLimits | None = None,
 ) -> OccupancyGrid:
-    """An :class:`OccupancyGrid` from row-major data as nav_msgs/OccupancyGrid carries it."""
-    array = np.asarray(data)
+    """An :class:`OccupancyGrid` from row-major data as nav_msgs/OccupancyGrid carries it,
+    within ``limits``; at most 3 bytes of temporaries per cell (int8 in, int8 out)."""
+    limits = limits or InputLimits()
     if width <= 0 or height <= 0:
         raise MapperInputError(f"grid has no cells ({width} x {height})")
+    if (problem := limits.grid_problem(width, height, resolution, origin_x, origin_y)) is not None:
+        raise MapperInputError(problem)
+    array = np.asarray(data)
     if array.size != width * height:
         raise MapperInputError(f"grid data has {array.size} values for {width} x {height} = {width * height} cells")
     if array.size and (array.min() < -1 or array.max() > 100):
         raise MapperInputError("grid values must be -1 (unknown) or 0..100")
     try:
         # nav_msgs values 1..99 are occupancy probabilities; >= 50 counts as occupied.
-        cells = array.reshape(height, width).astype(np.int16)
-        cells = np.where(cells < 0, -1, np.where(cells >= 50, OCCUPIED, 0)).astype(np.int8)
+        values = array.reshape(height, width)
+        cells = np.zeros((height, width), dtype=np.int8)
+        cells[values < 0] = -1
+        cells[values >= 50] = OCCUPIED
         return OccupancyGrid(cells, float(resolution), float(origin_x), float(origin_y))
     except GridError as exc:
         raise MapperInputError(str(exc)) from exc

@@ -64,8 +64,11 @@ def load_model(path: Path, method: str) -> LoadedModel:
     if method not in METHODS:
         raise ModelLoadError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ModelLoadError(f"{path}: no such model file")
+    if not path.is_file():
+        kind = "a directory" if path.is_dir() else "not a regular file (a device, pipe or socket)"
+        raise ModelLoadError(f"{path}: is {kind}, not a model file")
     try:
         if method == "template":
             from topo_spn.models.template_model import TemplateModel

@@ -7,9 +7,11 @@ log-likelihood and novelty score), the novelty alone as std_msgs/Float64 (``nove
 plotting) and coloured RViz markers. Bursts are coalesced: a worker thread always takes the
 newest map, so stale maps are skipped, never queued.
 
-A model file that is missing or incompatible is reported once, clearly, and the node keeps
-running without publishing beliefs (diagnostics say why) until ``model_path`` is set to a
-good file at run time. Malformed maps are rejected with a log line naming the problem.
+A model file that is missing or incompatible at start-up is reported once, clearly, and the
+node keeps running without publishing beliefs (diagnostics say why) until ``model_path`` is
+set to a good file at run time. At run time a new file is loaded and checked before the
+working model is dropped: a refused one leaves it in place and the parameter change fails
+with the reason. Malformed maps are rejected with a log line naming the problem.
 A plain node that starts active (not a lifecycle node; see topo_mapper).
 """
 
@@ -27,7 +29,8 @@ from std_msgs.msg import Float64
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 from visualization_msgs.msg import MarkerArray
 
-from topo_spn.models.loading import METHODS, ModelLoadError, load_model
+from topo_spn.graph.limits import DEFAULT_MAX_DEGREE, DEFAULT_MAX_PLACES, MapLimits
+from topo_spn.models.loading import METHODS, LoadedModel, ModelLoadError, load_model
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg
 from topo_spn.ros.diagnostics import ERROR, OK, WARN, diagnostic_array
 from topo_spn.ros.markers import map_markers
@@ -47,6 +50,8 @@ def _parameter_specs() -> list[ParamSpec]:
         ParamSpec("novelty_topic", "novelty", "novelty score output (std_msgs/Float64)", read_only=True),
         ParamSpec("markers_topic", "semantic_map/markers", "RViz markers output", read_only=True),
         ParamSpec("publish_markers", True, "publish RViz markers coloured by the MPE completion"),
+        ParamSpec("max_places", DEFAULT_MAX_PLACES, "maps with more places are refused (bounds memory and time)", min_value=1, max_value=10_000_000),
+        ParamSpec("max_degree", DEFAULT_MAX_DEGREE, "maps with a place of more neighbours are refused (partitioning memory grows with it)", min_value=1, max_value=100_000),
         ParamSpec("torch_threads", 1, "torch intra-op threads (the template SPNs are small: 1 is fastest)", min_value=1, max_value=256, read_only=True),
         ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min_value=0.1, max_value=60.0, read_only=True),
     ]
@@ -79,28 +84,46 @@ class SpnInferenceNode(Node):
 
     # ------------------------------------------------------------------ model
     def _load_model(self, path: str, method: str) -> None:
+        """The start-up model: without a usable one the node runs and says why."""
         if not path:
             self.model, self.model_status = None, "no model_path set"
             self.get_logger().warning("no model_path set: not publishing beliefs until one is set")
             return
         try:
-            self.model = load_model(Path(path), method)
+            self._use_model(load_model(Path(path), method), path, method)
         except ModelLoadError as exc:
             self.model, self.model_status = None, str(exc)
             self.get_logger().error(f"cannot use model: {exc}; not publishing beliefs until model_path is fixed")
-            return
-        self.model_status = f"loaded {path}"
-        self.get_logger().info(f"loaded {method} model {path} (categories: {', '.join(self.model.categories)})")
+
+    def _use_model(self, model: LoadedModel, path: str, method: str) -> None:
+        self.model, self.model_status = model, f"loaded {path}"
+        self.get_logger().info(f"loaded {method} model {path} (categories: {', '.join(model.categories)})")
         with self._lock:  # beliefs of the newest map under the new model
             if self._latest is None and self._last is not None:
                 self._latest = self._last
                 self._lock.notify()
 
-    def _on_parameters(self, parameters) -> None:
-        """Reload the model when its file or method changed (``self.params`` is already current)."""
+    def _on_parameters(self, parameters, proposed: dict) -> str | None:
+        """A new ``model_path`` or ``method``: load and check the file first, and keep the
+        working model (refusing the change with the reason) if it cannot be used."""
         changed = {p.name for p in parameters}
-        if "model_path" in changed or "method" in changed:
-            self._load_model(self.params["model_path"], self.params["method"])
+        if not changed & {"model_path", "method"}:
+            return None
+        path, method = proposed["model_path"], proposed["method"]
+        if not path:
+            return "model_path cannot be emptied at run time: set another model file instead"
+        try:
+            model = load_model(Path(path), method)
+        except ModelLoadError as exc:
+            self.get_logger().error(f"kept the current model: {exc}")
+            return str(exc)
+        if self.model is not None and set(model.categories) != set(self.model.categories):
+            self.get_logger().info(
+                f"the new model's categories {list(model.categories)} differ from the previous model's: maps in"
+                f" {list(self.model.categories)} will be rejected"
+            )
+        self._use_model(model, path, method)
+        return None
 
     # ------------------------------------------------------------------ maps
     def _on_map(self, msg: TopologicalMap) -> None:
@@ -131,6 +154,9 @@ class SpnInferenceNode(Node):
         if model is None:
             return
         try:
+            limits = MapLimits(self.params["max_places"], self.params["max_degree"])
+            if (reason := limits.problem(len(msg.place_ids), msg.edge_a, msg.edge_b)) is not None:
+                raise MessageError(reason)
             topo_map = msg_to_topo_map(msg)
             if len(topo_map) == 0:
                 raise MessageError("the map has no places: nothing to infer")

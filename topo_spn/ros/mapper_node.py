@@ -18,6 +18,7 @@ import math
 import sys
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry
@@ -30,12 +31,17 @@ from topo_spn.data.msg_types import rooms_from_msg
 from topo_spn.graph.categories import CategorySet, available_category_sets, load_category_set
 from topo_spn.mapping.config import MapperConfig
 from topo_spn.mapping.labelling import label_points
-from topo_spn.mapping.mapper import MapperInputError, TopologicalMapper, grid_from_flat
+from topo_spn.mapping.mapper import InputLimits, MapperInputError, TopologicalMapper, grid_from_flat, planar_rotation_problem
 from topo_spn.ros.conversions import topo_map_to_msg
+from topo_spn.ros.diagnostics import OK, WARN, diagnostic_array
+from topo_spn.ros.guard import guarded
 from topo_spn.ros.markers import map_markers
 from topo_spn.ros.parameters import ParamSpec, declare
 from topo_spn.ros.qos import LATCHED, STREAM
 from topo_spn.ros.spinning import spin_nodes
+
+
+LIMITS = InputLimits()
 
 
 def _parameter_specs() -> list[ParamSpec]:
@@ -56,6 +62,11 @@ def _parameter_specs() -> list[ParamSpec]:
         ParamSpec("sensor_range", 4.0, "placeholders are proposed within this line-of-sight range (m)", min_value=0.5, max_value=30.0, read_only=True),
         ParamSpec("gibbs_sweeps", 100, "Gibbs sweeps of the placeholder selection", min_value=1, max_value=10000, read_only=True),
         ParamSpec("seed", 0, "seed of the placeholder selection (same inputs, same map)", min_value=0, max_value=2**31 - 1, read_only=True),
+        ParamSpec("min_resolution", LIMITS.min_resolution, "grids with finer cells are refused (m)", min_value=1e-4, max_value=1.0, read_only=True),
+        ParamSpec("max_resolution", LIMITS.max_resolution, "grids with coarser cells are refused (m)", min_value=0.01, max_value=100.0, read_only=True),
+        ParamSpec("max_grid_cells", LIMITS.max_cells, "grids with more cells are refused", min_value=1, max_value=4_000_000_000, read_only=True),
+        ParamSpec("max_coordinate", LIMITS.max_coordinate, "grid origins, extents and poses beyond this are refused (m)", min_value=1.0, max_value=1e9, read_only=True),
+        ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min_value=0.1, max_value=60.0, read_only=True),
         ParamSpec("min_update_distance", 0.1, "skip pose updates closer than this to the last one (m), unless the grid or evidence changed", min_value=0.0, max_value=10.0),
         ParamSpec("publish_markers", True, "publish RViz markers"),
     ]
@@ -72,6 +83,8 @@ class TopoMapperNode(Node):
             gibbs_sweeps=p["gibbs_sweeps"], seed=p["seed"],
         )
         self.mapper = TopologicalMapper(self.category_set.categories(drop_unknown=True), config)
+        self.limits = InputLimits(p["min_resolution"], p["max_resolution"], p["max_grid_cells"], p["max_coordinate"])
+        self.stats = {"grids_received": 0, "poses_received": 0, "inputs_rejected": 0, "callback_errors": 0, "maps_published": 0}
         self._pending_grid = None
         self._pending_evidence = None
         self._rooms = []
@@ -85,28 +98,39 @@ class TopoMapperNode(Node):
             self.create_subscription(Odometry, p["odom_topic"], self._on_pose, STREAM)
         self.create_subscription(Float32MultiArray, p["evidence_topic"], self._on_evidence, STREAM)
         self.create_subscription(RoomAnnotations, p["rooms_topic"], self._on_rooms, LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(p["diagnostics_period"], self._publish_diagnostics)
         self.get_logger().info(
             f"mapping {self.resolve_topic_name(p['map_topic'])} + {self.resolve_topic_name(p['pose_topic'])} "
             f"-> {self.map_pub.topic_name} ({self.category_set.name}: {', '.join(self.mapper.topo_map.categories)})"
         )
 
     # ------------------------------------------------------------------ inputs
+    def _reject(self, what: str, reason: str) -> None:
+        self.stats["inputs_rejected"] += 1
+        self.get_logger().error(f"ignored {what}: {reason}")
+
+    @guarded("an occupancy grid")
     def _on_grid(self, msg: OccupancyGridMsg) -> None:
+        self.stats["grids_received"] += 1
         info = msg.info
+        o = info.origin.orientation
         try:
-            if abs(info.origin.orientation.z) > 1e-9:
-                raise MapperInputError("occupancy grids with a rotated origin are not supported")
+            if (problem := planar_rotation_problem((o.x, o.y, o.z, o.w))) is not None or abs(o.z) > 1e-9:
+                raise MapperInputError(problem or "occupancy grids with a rotated origin are not supported")
             self._pending_grid = grid_from_flat(
-                msg.data, info.width, info.height, info.resolution, info.origin.position.x, info.origin.position.y
+                msg.data, info.width, info.height, info.resolution, info.origin.position.x, info.origin.position.y, self.limits
             )
         except MapperInputError as exc:
-            self.get_logger().error(f"ignored an occupancy grid: {exc}")
+            self._reject("an occupancy grid", str(exc))
             return
         self.get_logger().info(f"occupancy grid {info.width} x {info.height} at {info.resolution:.3f} m")
 
+    @guarded("place evidence")
     def _on_evidence(self, msg: Float32MultiArray) -> None:
         self._pending_evidence = list(msg.data)
 
+    @guarded("room annotations")
     def _on_rooms(self, msg: RoomAnnotations) -> None:
         self._rooms = rooms_from_msg(msg)
         self.get_logger().info(f"{len(self._rooms)} room annotations")
@@ -114,11 +138,16 @@ class TopoMapperNode(Node):
         if self.params["label_visited_from_rooms"] and self._label_visited(visited):
             self._publish(msg.header.stamp)
 
+    @guarded("a pose")
     def _on_pose(self, msg: PoseWithCovarianceStamped | Odometry) -> None:
         """A pose from AMCL (PoseWithCovarianceStamped) or odometry (Odometry): both carry
         ``pose.pose.position`` and a header."""
-        position = msg.pose.pose.position
+        self.stats["poses_received"] += 1
+        position, o = msg.pose.pose.position, msg.pose.pose.orientation
         x, y = position.x, position.y
+        if (problem := self.limits.pose_problem(x, y, (o.x, o.y, o.z, o.w))) is not None:
+            self._reject("a pose", problem)
+            return
         if self.mapper.grid is None and self._pending_grid is None:
             if not self._waiting_logged:
                 self.get_logger().info("waiting for an occupancy grid before mapping")
@@ -130,7 +159,7 @@ class TopoMapperNode(Node):
         try:
             update = self.mapper.update(self._pending_grid, (x, y), self._pending_evidence)
         except MapperInputError as exc:
-            self.get_logger().error(f"ignored a mapping input: {exc}")
+            self._reject("a mapping input", str(exc))
             self._pending_evidence = None
             return
         self._pending_grid, self._pending_evidence = None, None
@@ -162,8 +191,17 @@ class TopoMapperNode(Node):
     def _publish(self, stamp) -> None:
         topo_map = self.mapper.topo_map
         self.map_pub.publish(topo_map_to_msg(topo_map, stamp, self.params["map_frame"]))
+        self.stats["maps_published"] += 1
         if self.params["publish_markers"]:
             self.marker_pub.publish(map_markers(topo_map, stamp, self.params["map_frame"]))
+
+
+    def _publish_diagnostics(self) -> None:
+        level = WARN if self.stats["inputs_rejected"] or self.stats["callback_errors"] else OK
+        values = {**self.stats, "places": len(self.mapper.topo_map)}
+        self.diagnostics_pub.publish(
+            diagnostic_array(self.get_clock().now().to_msg(), "topo_mapper: map", self.get_name(), level, "mapping", values)
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,13 +59,19 @@ class ParamSpec:
         return None
 
 
-def declare(node: Node, specs: Sequence[ParamSpec], on_change: Callable[[list[Parameter]], None] | None = None) -> dict[str, Any]:
+ChangeHandler = Callable[[list[Parameter], dict[str, Any]], str | None]
+"""``(changed parameters, every parameter's value after the change) -> None to accept, or
+the reason to refuse``: a node applies the change (e.g. loads a new model file) or refuses it."""
+
+
+def declare(node: Node, specs: Sequence[ParamSpec], on_change: ChangeHandler | None = None) -> dict[str, Any]:
     """Declare ``specs`` on ``node``; return their current values.
 
     Raises :class:`ParameterValueError` when a start-up value is invalid (the node should
-    then exit with that message). Later changes are validated by the installed callback;
-    accepted changes are written into the returned dict (so it stays current) and then
-    passed to ``on_change``.
+    then exit with that message). Later changes are validated by the installed callback,
+    then offered to ``on_change``, which may still refuse them with a reason (the
+    set-parameters call then fails with it and nothing changes); accepted changes are
+    written into the returned dict, so it stays current.
     """
     by_name = {spec.name: spec for spec in specs}
     values: dict[str, Any] = {}
@@ -84,9 +90,11 @@ def declare(node: Node, specs: Sequence[ParamSpec], on_change: Callable[[list[Pa
             if spec is not None and (reason := spec.problem(parameter.value)) is not None:
                 node.get_logger().warning(f"rejected parameter change: {reason}")
                 return SetParametersResult(successful=False, reason=reason)
-        values.update((parameter.name, parameter.value) for parameter in parameters)
-        if on_change is not None:
-            on_change(parameters)
+        proposed = {**values, **{parameter.name: parameter.value for parameter in parameters}}
+        if on_change is not None and (reason := on_change(parameters, proposed)) is not None:
+            node.get_logger().warning(f"rejected parameter change: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        values.update(proposed)
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(validate)

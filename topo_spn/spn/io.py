@@ -102,7 +102,8 @@ def write_archive(path: str | os.PathLike[str], archive: Archive) -> None:
     }
     header_bytes = json.dumps(header, allow_nan=False, sort_keys=True).encode()
     target = Path(path)
-    fd, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    remove_stale_temporaries(target)
+    fd, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
     try:
         os.fchmod(fd, 0o644)  # mkstemp's 0600 would make the model unreadable to other users
         with os.fdopen(fd, "wb") as file:
@@ -115,6 +116,25 @@ def write_archive(path: str | os.PathLike[str], archive: Archive) -> None:
     except BaseException:
         Path(temp).unlink(missing_ok=True)
         raise
+
+
+def remove_stale_temporaries(target: Path) -> None:
+    """Delete temporary files that an earlier write of ``target`` left behind when it was
+    killed (``.NAME.PID.XXXX.tmp`` whose process no longer runs); a live writer's stay."""
+    for temp in target.parent.glob(f".{target.name}.*.tmp"):
+        pid = temp.name[len(target.name) + 2 :].split(".", 1)[0]
+        if pid.isdigit() and not _process_alive(int(pid)):
+            temp.unlink(missing_ok=True)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
 
 
 def read_archive(path: str | os.PathLike[str], kind: str, kind_version: int) -> Archive:

@@ -1,0 +1,41 @@
+"""Bounds on the maps a node accepts: what keeps one message from taking a node down.
+
+Partitioning (Algorithm 1, :mod:`topo_spn.graph.partition`) matches templates on a
+neighbour table of places x the largest degree, for all K partitions at once, so its memory
+is K x places x maximum degree. A real building's topological map has a handful of
+neighbours per place (COLD: at most 8, one per 45-degree view), but one hub joined to every
+place of a 2,000-place map (a 24 KB message) asked for 4.3 GB. These limits refuse such a
+map up front, with the reason, before any work; their defaults are far above any building.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DEFAULT_MAX_PLACES = 100_000
+DEFAULT_MAX_DEGREE = 32
+
+
+@dataclass(frozen=True)
+class MapLimits:
+    """At most ``max_places`` places and ``max_degree`` distinct neighbours per place."""
+
+    max_places: int = DEFAULT_MAX_PLACES
+    max_degree: int = DEFAULT_MAX_DEGREE
+
+    def problem(self, num_places: int, edge_a: np.ndarray, edge_b: np.ndarray) -> str | None:
+        """Why a map of ``num_places`` places and edges ``edge_a[i]``-``edge_b[i]`` (place
+        ids) is refused, or None."""
+        if num_places > self.max_places:
+            return f"{num_places} places exceed the limit of {self.max_places} (parameter max_places)"
+        a, b = np.asarray(edge_a, dtype=np.int64), np.asarray(edge_b, dtype=np.int64)
+        if a.size == 0:
+            return None
+        pairs = np.unique(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), axis=0)
+        ends, degree = np.unique(pairs.ravel(), return_counts=True)
+        if degree.max() > self.max_degree:
+            hub = int(ends[np.argmax(degree)])
+            return f"place {hub} has {int(degree.max())} neighbours, over the limit of {self.max_degree} (parameter max_degree)"
+        return None
