@@ -16,7 +16,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from topo_spn.data import bags
+from topo_spn.data import bags, mcap_integrity
 from topo_spn.data import msg_types as mt
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Room, Sequence
@@ -201,9 +201,26 @@ def test_truncated_bag(written: dict[str, Path], tmp_path: Path, storage: str, k
     (data_file,) = [p for p in bag.iterdir() if p.suffix == STORAGE_FILES[storage]]
     data = data_file.read_bytes()
     data_file.write_bytes(data[: int(len(data) * keep)])
-    with pytest.raises(bags.BagError, match="corrupt or truncated") as info:
+    with pytest.raises(bags.BagError, match="truncated") as info:
         bags.read_sequence_bag(bag)
     assert str(bag) in str(info.value)
+
+
+@pytest.mark.parametrize("where", [0.3, 0.6, 0.9])
+def test_a_flipped_bit_in_an_mcap_bag_is_found_by_its_crcs(written: dict[str, Path], tmp_path: Path, where: float) -> None:
+    """Bags written here carry CRCs (the rosbags writer leaves them 0): one flipped bit in
+    the data section fails a chunk's or the data section's CRC, naming the file."""
+    bag = damaged_copy(written["mcap"], tmp_path)
+    (data_file,) = bag.glob("*.mcap")
+    mcap_integrity.verify(data_file)  # intact
+    data = bytearray(data_file.read_bytes())
+    chunks, data_end = mcap_integrity._scan(data, data_file)
+    assert all(c.crc for c in chunks) and int.from_bytes(data[data_end + 9 : data_end + 13], "little")
+    data[int(data_end * where)] ^= 0x10
+    data_file.write_bytes(bytes(data))
+    with pytest.raises(bags.BagError, match="fails its CRC") as info:
+        bags.read_sequence_bag(bag)
+    assert str(data_file) in str(info.value)
 
 
 def test_rows_missing_from_database(written: dict[str, Path], tmp_path: Path) -> None:

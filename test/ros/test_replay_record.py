@@ -61,11 +61,19 @@ def test_replayed_bag_records_back_to_the_same_sequence(ros_env, tmp_path):
     assert "20 on /amcl_pose" in out
 
 
-def test_replay_refuses_a_missing_topic_and_a_corrupt_bag(ros_env, tmp_path):
+def test_replay_and_train_refuse_a_missing_topic_a_flipped_bit_and_a_truncated_bag(ros_env, tmp_path):
     source = write_sequence_bag(_small_sequence(), tmp_path / "source", storage="mcap")
     result = run_python(ros_env, "-m", "topo_spn.cli", "replay", str(source), "--topics", "/nope", "--hold", "0")
     assert result.returncode == 1 and "no such topic(s) in bag: /nope" in result.stderr
-    for data_file in source.glob("*.mcap"):
-        data_file.write_bytes(data_file.read_bytes()[:200])
+    (data_file,) = source.glob("*.mcap")
+    intact = data_file.read_bytes()
+    flipped = bytearray(intact)
+    flipped[len(flipped) // 3] ^= 0x01  # one bit
+    data_file.write_bytes(bytes(flipped))
+    for command in (["replay", str(source), "--hold", "0"], ["train", str(source), "--out", str(tmp_path / "m.tspn")]):
+        result = run_python(ros_env, "-m", "topo_spn.cli", *command)
+        assert result.returncode == 1 and f"{data_file}: chunk" in result.stderr and "fails its CRC" in result.stderr, result.stderr
+    assert not (tmp_path / "m.tspn").exists()
+    data_file.write_bytes(intact[:200])
     result = run_python(ros_env, "-m", "topo_spn.cli", "replay", str(source), "--hold", "0")
     assert result.returncode == 1 and str(source) in result.stderr

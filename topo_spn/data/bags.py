@@ -26,6 +26,7 @@ import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 
+from topo_spn.data import mcap_integrity
 from topo_spn.data import msg_types as mt
 from topo_spn.data.sequence import Sequence
 
@@ -117,6 +118,8 @@ class StagedBag:
         self.target = self._staging / self.path.name
 
     def commit(self) -> None:
+        for storage_file in self.target.glob("*.mcap"):
+            mcap_integrity.seal(storage_file)  # CRCs, so that a damaged copy is found when read
         if self.path.exists():
             self.path.rename(self._staging / "replaced")  # removed with the staging folder
         self.target.rename(self.path)
@@ -201,7 +204,7 @@ def _read_bag(
     path: Path, typestore: Any, topic_types: dict[str, str]
 ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
     """((timestamp ns, message) pairs per topic, the bag's custom metadata)."""
-    _check_bag_dir(path)
+    check_bag(path)
     try:
         with Reader(path) as reader:
             custom = dict(reader.storage.metadata.custom or {})  # type: ignore[attr-defined]
@@ -237,6 +240,18 @@ def _check_bag_dir(path: Path) -> None:
         raise BagError(f"{path}: not a rosbag2 bag (expected a directory with metadata.yaml)")
     if not (path / "metadata.yaml").is_file():
         raise BagError(f"{path}: not a rosbag2 bag (metadata.yaml is missing)")
+
+
+def check_bag(path: Path | str) -> None:
+    """Raise :class:`BagError` unless ``path`` is a bag directory whose MCAP files pass every
+    CRC they carry (:mod:`topo_spn.data.mcap_integrity`); read before any message is."""
+    path = Path(path)
+    _check_bag_dir(path)
+    for storage_file in sorted(path.glob("*.mcap")):
+        try:
+            mcap_integrity.verify(storage_file)
+        except (mcap_integrity.McapIntegrityError, OSError) as exc:
+            raise BagError(str(exc)) from exc
 
 
 def _check_connection(path: Path, conn: Any, typestore: Any, expected_type: str) -> None:

@@ -17,7 +17,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
-from topo_spn.data.bags import BagError
+from topo_spn.data.bags import BagError, check_bag
 from topo_spn.ros.introspection import IntrospectionError, message_class
 
 
@@ -59,6 +59,7 @@ class BagReplayer:
         ``wait_for_subscribers_s``: wait up to this long for at least one subscriber on each
         non-latched topic before starting, so early stream messages are not lost to discovery.
         """
+        check_bag(self.bag)
         try:
             with Reader(self.bag) as reader:
                 return self._play(reader, wait_for_subscribers_s)
@@ -85,6 +86,9 @@ class BagReplayer:
                 time.sleep(delay)
             self._publishers[conn.topic].publish(bytes(raw))
             count += 1
+        listed = sum(conn.msgcount for conn in connections)
+        if count < listed:
+            raise BagError(f"{self.bag}: truncated bag: replayed {count} of the {listed} messages listed in metadata.yaml")
         return ReplayStats(count, tuple(sorted(self._publishers)), time.monotonic() - t_start)
 
     def _wait_for_subscribers(self, connections, timeout_s: float) -> None:
