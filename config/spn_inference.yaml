@@ -13,3 +13,5 @@
     publish_markers: true
     torch_threads: 1
     diagnostics_period: 1.0
+    max_places: 100000             # larger maps are refused
+    max_degree: 32                 # maps with a place of more neighbours are refused (a star)

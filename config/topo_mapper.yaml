@@ -20,3 +20,8 @@
     seed: 0
     min_update_distance: 0.1       # m
     publish_markers: true
+    min_resolution: 0.005          # m per cell: finer grids are refused
+    max_resolution: 1.0
+    max_grid_cells: 400000000      # 20,000 x 20,000
+    max_coordinate: 1000000.0      # m: grid origins, extents and poses
+    diagnostics_period: 1.0
