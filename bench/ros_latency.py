@@ -13,27 +13,19 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import os
-import signal
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import rclpy
-from topo_spn_msgs.msg import SemanticMap, TopologicalMap
+from inference_process import BenchClient, bench_client, start_node, stop_node, train_model
 
 from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import TopoMap, disjoint_union
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
 from topo_spn.ros.conversions import topo_map_to_msg
-from topo_spn.ros.qos import LATCHED
 
 
 def _maps() -> tuple[list[TopoMap], dict[str, TopoMap]]:
@@ -56,19 +48,19 @@ def _growing(topo_map: TopoMap, runs: int) -> list[TopoMap]:
     return revisions
 
 
-def _measure(node, publisher, maps: list[TopoMap], replies: dict[int, float]) -> list[float]:
+def _measure(client: BenchClient, maps: list[TopoMap]) -> list[float]:
     """Latencies (ms) of publishing ``maps`` in turn, each under a new revision."""
     latencies = []
     for topo_map in maps:
         topo_map.revision = next(_revisions)
-        msg = topo_map_to_msg(topo_map, node.get_clock().now().to_msg())
+        msg = topo_map_to_msg(topo_map, client.node.get_clock().now().to_msg())
         sent = time.perf_counter()
-        publisher.publish(msg)
+        client.publisher.publish(msg)
         deadline = sent + 30
-        while msg.revision not in replies and time.perf_counter() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.001)
-        if msg.revision in replies:
-            latencies.append((replies[msg.revision] - sent) * 1e3)
+        while msg.revision not in client.replies and time.perf_counter() < deadline:
+            rclpy.spin_once(client.node, timeout_sec=0.001)
+        if msg.revision in client.replies:
+            latencies.append((client.replies[msg.revision] - sent) * 1e3)
     return latencies
 
 
@@ -77,44 +69,26 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--partitions", type=int, default=40)
     args = parser.parse_args()
-    os.environ.setdefault("ROS_DOMAIN_ID", "91")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     train, sized = _maps()
-    workdir = Path(tempfile.mkdtemp(prefix="ros_latency_"))
-    model_path = workdir / "model.tspn"
-    TemplateModel.train(train, TemplateConfig(), category_set="thesis4", progress=False).save(model_path)
-    node_process = subprocess.Popen(
-        [sys.executable, "-m", "topo_spn.ros.inference_node", "--ros-args",
-         "-p", f"model_path:={model_path}", "-p", f"partitions:={args.partitions}", "-p", "publish_markers:=false"],
-        start_new_session=True,
-    )
-    rclpy.init()
-    node = rclpy.create_node("ros_latency_bench")
-    replies: dict[int, float] = {}
-    node.create_subscription(SemanticMap, "semantic_map", lambda m: replies.setdefault(m.map_revision, time.perf_counter()), LATCHED)
-    publisher = node.create_publisher(TopologicalMap, "topo_map", LATCHED)
+    node_process = start_node(train_model(train), args.partitions)
     try:
-        deadline = time.monotonic() + 30
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        print(f"spn_inference with K={args.partitions}; {args.runs} maps per size; latency publish -> SemanticMap received")
-        for label, topo_map in sized.items():
-            growing = _growing(topo_map, args.runs + 3)
-            for path, maps in (("same map", [topo_map] * (args.runs + 3)), ("growing", growing)):
-                values = sorted(_measure(node, publisher, maps, replies)[3:])  # 3 to warm up
-                if not values:
-                    print(f"{label:>6} places ({len(topo_map)}), {path}: no replies")
-                    continue
-                p90 = values[int(0.9 * (len(values) - 1))]
-                print(
-                    f"{label:>6} places ({len(topo_map):5d}), {path:8s}: median {statistics.median(values):7.1f} ms  "
-                    f"p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"
-                )
+        with bench_client("ros_latency_bench") as client:
+            client.wait_for_node()
+            print(f"spn_inference with K={args.partitions}; {args.runs} maps per size; latency publish -> SemanticMap received")
+            for label, topo_map in sized.items():
+                growing = _growing(topo_map, args.runs + 3)
+                for path, maps in (("same map", [topo_map] * (args.runs + 3)), ("growing", growing)):
+                    values = sorted(_measure(client, maps)[3:])  # 3 to warm up
+                    if not values:
+                        print(f"{label:>6} places ({len(topo_map)}), {path}: no replies")
+                        continue
+                    p90 = values[int(0.9 * (len(values) - 1))]
+                    print(
+                        f"{label:>6} places ({len(topo_map):5d}), {path:8s}: median {statistics.median(values):7.1f} ms  "
+                        f"p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"
+                    )
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        os.killpg(node_process.pid, signal.SIGINT)
-        node_process.wait(timeout=10)
+        stop_node(node_process)
     return 0
 
 

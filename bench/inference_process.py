@@ -1,0 +1,83 @@
+"""The ``spn_inference`` node in its own process, for the benches that talk to it over DDS.
+
+A template model trained here on synthetic floors, the node started on it, and an rclpy
+node of the bench's own that publishes TopologicalMaps and time-stamps each SemanticMap's
+arrival by the revision it answers.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from topo_spn_msgs.msg import SemanticMap, TopologicalMap
+
+from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.template_config import TemplateConfig
+from topo_spn.models.template_model import TemplateModel
+from topo_spn.ros.qos import LATCHED
+
+
+def train_model(maps: list[TopoMap]) -> Path:
+    """A default template model trained on ``maps``, in a temporary folder."""
+    path = Path(tempfile.mkdtemp(prefix="topo_spn_bench_")) / "model.tspn"
+    TemplateModel.train(maps, TemplateConfig(), category_set="thesis4", progress=False).save(path)
+    return path
+
+
+def _private_domain() -> None:
+    """The benches' own DDS domain, on this host only (the node inherits it)."""
+    os.environ.setdefault("ROS_DOMAIN_ID", "91")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def start_node(model_path: Path, partitions: int) -> subprocess.Popen:
+    _private_domain()
+    return subprocess.Popen(
+        [sys.executable, "-m", "topo_spn.ros.inference_node", "--ros-args",
+         "-p", f"model_path:={model_path}", "-p", f"partitions:={partitions}", "-p", "publish_markers:=false"],
+        start_new_session=True,
+    )
+
+
+def stop_node(process: subprocess.Popen) -> None:
+    os.killpg(process.pid, signal.SIGINT)
+    process.wait(timeout=10)
+
+
+@dataclass
+class BenchClient:
+    """The bench's rclpy node: a TopologicalMap publisher and SemanticMap arrival times."""
+
+    node: Node
+    publisher: object
+    replies: dict[int, float] = field(default_factory=dict)
+
+    def wait_for_node(self, timeout_s: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+
+@contextmanager
+def bench_client(name: str) -> Iterator[BenchClient]:
+    _private_domain()
+    rclpy.init()
+    node = rclpy.create_node(name)
+    client = BenchClient(node, node.create_publisher(TopologicalMap, "topo_map", LATCHED))
+    node.create_subscription(SemanticMap, "semantic_map", lambda m: client.replies.setdefault(m.map_revision, time.perf_counter()), LATCHED)
+    try:
+        yield client
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
