@@ -23,7 +23,7 @@ from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.template_config import SPNShape, TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
 from topo_spn.models.template_data import mirrored_rows, place_graph
 from topo_spn.models.template_file import TemplateFileError
-from topo_spn.models.template_model import TemplateModel, TemplateModelError
+from topo_spn.models.template_model import PACKING_DRIFT, TemplateModel, TemplateModelError
 from topo_spn.spn.io import save_spn
 from topo_spn.spn.learning import FitConfig
 from topo_spn.spn.model import SPN
@@ -329,3 +329,19 @@ def test_warm_bp_recomputes_only_what_the_evidence_change_touches(model, floors)
     warm, cold = bp.beliefs(changed, warm=True), bp.beliefs(changed)
     torch.testing.assert_close(warm.marginals, cold.marginals, atol=5e-3, rtol=0)
     assert warm.iterations <= cold.iterations
+
+
+def test_a_map_grown_by_many_repairs_is_partitioned_afresh_once_its_packing_drifts(model, floors) -> None:
+    """Local repairs pack worse than Algorithm 1 on the whole map; once the occurrences per
+    place exceed the last full partitioning's by PACKING_DRIFT, the next revision is
+    partitioned afresh."""
+    model.clear_cache()
+    fresh_starts, previous_ratio = 0, 1.0
+    for i, revision in enumerate(growing_revisions(floors[4], np.random.default_rng(4), first=15)):
+        model.infer(revision)
+        structure = model._structure(revision, None, 0)
+        if previous_ratio > 1 + PACKING_DRIFT:
+            assert structure.updates == 0, f"revision {i}: drifted by {previous_ratio - 1:.3f} and still repaired"
+        fresh_starts += i > 0 and structure.updates == 0
+        previous_ratio = structure.density / structure.baseline
+    assert fresh_starts >= 2

@@ -53,10 +53,14 @@ DEFAULT_SEED = 0
 CACHE_SIZE = 16  # instance SPNs kept per model (distinct map structures / K / seeds)
 # A map whose structure is not cached is partitioned incrementally from the latest cached
 # one (its previous revision, docs/design.md "Growing maps") when its changed and removed
-# places are at most this share of its places (an unrelated map is partitioned afresh),
-# and fully after this many incremental updates in a row, so that the packing left by many
-# local repairs never drifts far from Algorithm 1's.
+# places are at most this share of its places (an unrelated map is partitioned afresh).
+# Local repairs pack worse than Algorithm 1 on the whole map: grown from 39 to 139 places by
+# 100 repairs, a floor had 49 occurrences per partition against 38 fresh (the six-place
+# template covering 52 % of the places against 71 %). So a map is partitioned afresh once
+# its occurrences per place exceed those of its last full partitioning by this share, and
+# after this many repairs in a row in any case.
 INCREMENTAL_SHARE = 0.1
+PACKING_DRIFT = 0.05
 FULL_REPARTITION_EVERY = 100
 
 
@@ -233,7 +237,7 @@ class TemplateModel:
         templates = template_list(self.config.templates)
         previous = self._latest_structure(k, attempts, seed) if key is not None else None
         update = None
-        if previous is not None and previous.updates < FULL_REPARTITION_EVERY:
+        if previous is not None and previous.updates < FULL_REPARTITION_EVERY and previous.density <= previous.baseline * (1 + PACKING_DRIFT):
             new_of_old = index_map(previous.ids, arrays.ids)
             changed = changed_places(previous.ids, previous.edges, arrays.ids, arrays.edges)
             if changed.sum() + (new_of_old < 0).sum() <= INCREMENTAL_SHARE * arrays.num_places:
@@ -245,10 +249,12 @@ class TemplateModel:
             parts = update.partitions
         instance = InstanceSPN(parts, self.spns, self._weights, regions=graph.components())
         if update is None:
-            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), 0)
+            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), 0, _density(parts))
         else:
             origin = (previous, update.kept, new_of_old)
-            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, origin)
+            structure = _Structure(
+                parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, previous.baseline, origin
+            )
         if key is not None:
             self._cache[key] = structure
             while len(self._cache) > CACHE_SIZE:
@@ -370,10 +376,15 @@ class _Structure:
     ids: np.ndarray  # place ids, in the order of the partitions' place indices
     settings: tuple[int, int, int]  # K, attempts, seed
     updates: int  # incremental updates since the last full partitioning
+    baseline: float  # occurrences per place and partition of the last full partitioning
     # the previous revision's structure, the occurrences kept from it and its place
     # renumbering: BP starts from its messages (dropped once used)
     origin: tuple[_Structure, tuple[np.ndarray, ...], np.ndarray] | None = None
     _map_bp: MapBP | None = None
+
+    @property
+    def density(self) -> float:
+        return _density(self.partitions)
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
@@ -382,6 +393,11 @@ class _Structure:
                 self._map_bp.inherit(self.origin[0]._map_bp, self.origin[1], self.origin[2])
             self.origin = None
         return self._map_bp
+
+
+def _density(partitions: PartitionSet) -> float:
+    """Occurrences per place and partition: lower means more places in large templates."""
+    return float(partitions.occurrences_per_partition().sum()) / max(1, partitions.num_places * partitions.num_partitions)
 
 
 def _checked_evidence(evidence: np.ndarray, n: int, c: int) -> np.ndarray:
