@@ -14,6 +14,9 @@ import numpy as np
 import yaml
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
+# nav_msgs values 1..99 are occupancy probabilities (percent); a cell at or above this one
+# counts as occupied (the mapper's rule). Negative values are unknown.
+OCCUPIED_THRESHOLD = 50
 
 
 class GridError(ValueError):

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topo_spn.data.grid import FREE, OCCUPIED, GridError, OccupancyGrid
+from topo_spn.data.grid import FREE, OCCUPIED, OCCUPIED_THRESHOLD, GridError, OccupancyGrid
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.mapping.changes import ChangeLog, MapUpdate, copy_place
 from topo_spn.mapping.config import MapperConfig
@@ -137,11 +137,10 @@ def grid_from_flat(
     if array.size and (array.min() < -1 or array.max() > 100):
         raise MapperInputError("grid values must be -1 (unknown) or 0..100")
     try:
-        # nav_msgs values 1..99 are occupancy probabilities; >= 50 counts as occupied.
         values = array.reshape(height, width)
         cells = np.zeros((height, width), dtype=np.int8)
         cells[values < 0] = -1
-        cells[values >= 50] = OCCUPIED
+        cells[values >= OCCUPIED_THRESHOLD] = OCCUPIED  # nav_msgs 1..99: occupancy probabilities
         return OccupancyGrid(cells, float(resolution), float(origin_x), float(origin_y))
     except GridError as exc:
         raise MapperInputError(str(exc)) from exc

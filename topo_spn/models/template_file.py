@@ -16,7 +16,7 @@ import numpy as np
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.template_config import TemplateConfig, TemplateConfigError
 from topo_spn.models.template_model import TemplateModel, TemplateModelError
-from topo_spn.spn.io import Archive, SPNFormatError, read_archive, spn_from_state, spn_to_state, write_archive
+from topo_spn.spn.io import Archive, read_archive_as, spn_from_state, spn_to_state, write_archive
 
 KIND = "topo_spn.template_model"
 KIND_VERSION = 1
@@ -46,12 +46,7 @@ def save_template_model(path: str | Path, model: TemplateModel) -> None:
 
 
 def load_template_model(path: str | Path) -> TemplateModel:
-    try:
-        archive = read_archive(path, KIND, KIND_VERSION)
-    except FileNotFoundError:
-        raise TemplateFileError(f"{path}: no such model file") from None
-    except (OSError, SPNFormatError) as exc:
-        raise TemplateFileError(f"{path}: {type(exc).__name__}: {exc}") from None
+    archive = read_archive_as(TemplateFileError, path, KIND, KIND_VERSION, "model")
     meta = archive.metadata
     try:
         config = TemplateConfig.from_dict(meta["config"], f"{path}")
@@ -74,5 +69,5 @@ def load_template_model(path: str | Path) -> TemplateModel:
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise TemplateFileError(f"{path}: malformed template model metadata ({type(exc).__name__}: {exc})") from None
-    except (SPNFormatError, TemplateConfigError, TemplateModelError, ValueError) as exc:
+    except (TemplateConfigError, TemplateModelError, ValueError) as exc:  # SPNFormatError is a ValueError
         raise TemplateFileError(f"{path}: inconsistent template model: {exc}") from None

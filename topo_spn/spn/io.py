@@ -137,6 +137,18 @@ def _process_alive(pid: int) -> bool:
     return True
 
 
+def read_archive_as(error: type[ValueError], path: str | os.PathLike[str], kind: str, kind_version: int, what: str) -> Archive:
+    """:func:`read_archive`, a missing or unusable file reported as ``error`` naming the
+    file: what every model-file reader of the project raises ("no such <what> file", or
+    the format problem)."""
+    try:
+        return read_archive(path, kind, kind_version)
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what} file") from None
+    except (OSError, SPNFormatError) as exc:
+        raise error(f"{path}: {type(exc).__name__}: {exc}") from None
+
+
 def read_archive(path: str | os.PathLike[str], kind: str, kind_version: int) -> Archive:
     """Read and verify a model file of ``kind`` in ``kind_version``.
 
