@@ -6,14 +6,17 @@ import time
 
 import numpy as np
 import pytest
+import torch
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from processes import process_group, run_python
 from ros_client import Client
 from topo_spn_msgs.msg import TopologicalMap
 
+from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples, save_place_classifier
 from topo_spn.data.bags import write_sequence_bag
-from topo_spn.data.synth import generate_floor
+from topo_spn.data.synth import generate_floor, generate_floors
+from topo_spn.graph.categories import load_category_set
 from topo_spn.ros.conversions import msg_to_topo_map
 from topo_spn.ros.qos import LATCHED, STREAM
 
@@ -143,3 +146,43 @@ def test_odometry_poses_drive_the_mapper_when_enabled(ros_env, floor_bag):
             client.close()
         assert mapper.poll() is None
     assert maps and len(maps[-1].place_ids) > 0
+
+
+@pytest.fixture(scope="module")
+def classifier_path(tmp_path_factory):
+    torch.set_num_threads(1)
+    samples = place_samples(generate_floors(3, seed=1), load_category_set("thesis4"))
+    classifier = PlaceClassifier.train(samples, ClassifierConfig(epochs=60, scales=(1.0,), calibration_folds=2), category_set="thesis4")
+    path = tmp_path_factory.mktemp("classifier") / "classifier.tspn"
+    save_place_classifier(path, classifier)
+    return path
+
+
+def test_places_get_evidence_from_the_classifier_without_room_annotations(ros_env, floor_bag, classifier_path, tmp_path):
+    floor, bag = floor_bag
+    with process_group(ros_env) as group:
+        mapper = group.start_python(
+            "-m", "topo_spn.ros.mapper_node", "--ros-args", "--params-file", CONFIG,
+            "-p", f"classifier_model_path:={classifier_path}", "-p", "min_update_distance:=0.3",
+        )
+        client = Client()
+        try:
+            maps = client.collect(TopologicalMap, "/topo_map", LATCHED)
+            replay = run_python(
+                ros_env, "-m", "topo_spn.cli", "replay", str(bag), "--rate", "8",
+                "--topics", "/map", "/amcl_pose", "--wait-for-subscribers", "20", "--hold", "1", timeout=120,
+            )
+            assert replay.returncode == 0, replay.stderr
+            client.spin_until(lambda: len(maps) > 0, 20, "a TopologicalMap")
+            _spin_until_quiet(client, maps, quiet_s=2.0, timeout=60)
+        finally:
+            client.close()
+        assert mapper.poll() is None, "mapper died"
+    arrays = msg_to_topo_map(maps[-1]).arrays()
+    visited = ~arrays.placeholder
+    assert np.all(arrays.category_index == -1), "no room annotations: no observed categories"
+    assert arrays.has_evidence[visited].all(), "every visited place has the classifier's likelihoods"
+    rows = arrays.evidence[arrays.has_evidence]
+    assert np.all(rows > 0) and np.allclose(rows.max(axis=1), 1.0)
+    bad = run_python(ros_env, "-m", "topo_spn.ros.mapper_node", "--ros-args", "-p", f"classifier_model_path:={tmp_path / 'nope.tspn'}")
+    assert bad.returncode != 0 and "classifier_model_path" in bad.stderr and "no such classifier file" in bad.stderr

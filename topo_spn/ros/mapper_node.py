@@ -5,8 +5,11 @@ Subscribes to the occupancy grid (``map``, latched like map_server's), the robot
 (``amcl_pose``), optional place-classifier likelihoods (``place_evidence``) and optional
 room annotations (``rooms``); publishes the topological map (``topo_map``, latched) and
 RViz markers (``topo_map/markers``) whenever the map changes. With
-``label_visited_from_rooms`` the visited places take the class of the annotated room they
-lie in — a stand-in for a place classifier when replaying annotated datasets.
+``classifier_model_path`` the places get a place classifier's likelihoods as evidence, from
+the grid as mapped at that time (:mod:`topo_spn.mapping.classifier_evidence`): the places an
+update touches, and every place when a new grid arrives; placeholders only where the grid
+around them is known well enough. With ``label_visited_from_rooms`` the visited places
+instead take the class of the annotated room they lie in (annotated datasets only).
 
 A plain node that starts active (not a lifecycle node): it has no resources worth
 configuring separately, and it avoids rclpy#1209 in this rclpy version.
@@ -29,6 +32,8 @@ from visualization_msgs.msg import MarkerArray
 
 from topo_spn.data.msg_types import rooms_from_msg
 from topo_spn.graph.categories import CategorySet, available_category_sets, load_category_set
+from topo_spn.classifier.file import ClassifierFileError, load_place_classifier
+from topo_spn.mapping.classifier_evidence import DEFAULT_MAX_UNKNOWN_SHARE, ClassifierEvidence, ClassifierEvidenceError
 from topo_spn.mapping.config import MapperConfig
 from topo_spn.mapping.labelling import label_points
 from topo_spn.mapping.mapper import InputLimits, MapperInputError, TopologicalMapper, grid_from_flat, planar_rotation_problem
@@ -36,7 +41,7 @@ from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.diagnostics import OK, WARN, diagnostic_array
 from topo_spn.ros.guard import guarded
 from topo_spn.ros.markers import map_markers
-from topo_spn.ros.parameters import ParamSpec, declare
+from topo_spn.ros.parameters import ParameterValueError, ParamSpec, declare
 from topo_spn.ros.qos import LATCHED, STREAM
 from topo_spn.ros.spinning import spin_nodes
 
@@ -57,6 +62,8 @@ def _parameter_specs() -> list[ParamSpec]:
         ParamSpec("map_frame", "map", "frame of place positions (REP-105)", read_only=True),
         ParamSpec("category_set", "thesis4", "category set of the published map", choices=sets, read_only=True),
         ParamSpec("label_visited_from_rooms", False, "label visited places with the class of the annotated room they lie in"),
+        ParamSpec("classifier_model_path", "", "place classifier file (`topo-spn train --method place_classifier`): places get its likelihoods as evidence (empty: off)", read_only=True),
+        ParamSpec("classifier_max_unknown_share", DEFAULT_MAX_UNKNOWN_SHARE, "placeholders get classifier evidence only if at most this share of their scan's rays end in unknown space", min_value=0.0, max_value=1.0, read_only=True),
         ParamSpec("place_separation", 1.0, "d_n: preferred distance between places (m)", min_value=0.3, max_value=5.0, read_only=True),
         ParamSpec("window_size", 8.0, "side of the square window around the robot that one update works in (m)", min_value=2.0, max_value=50.0, read_only=True),
         ParamSpec("sensor_range", 4.0, "placeholders are proposed within this line-of-sight range (m)", min_value=0.5, max_value=30.0, read_only=True),
@@ -84,6 +91,7 @@ class TopoMapperNode(Node):
         )
         self.mapper = TopologicalMapper(self.category_set.categories(drop_unknown=True), config)
         self.limits = InputLimits(p["min_resolution"], p["max_resolution"], p["max_grid_cells"], p["max_coordinate"])
+        self.classifier = self._load_classifier(p["classifier_model_path"], p["classifier_max_unknown_share"])
         self.stats = {"grids_received": 0, "poses_received": 0, "inputs_rejected": 0, "callback_errors": 0, "maps_published": 0}
         self._pending_grid = None
         self._pending_evidence = None
@@ -104,6 +112,19 @@ class TopoMapperNode(Node):
             f"mapping {self.resolve_topic_name(p['map_topic'])} + {self.resolve_topic_name(p['pose_topic'])} "
             f"-> {self.map_pub.topic_name} ({self.category_set.name}: {', '.join(self.mapper.topo_map.categories)})"
         )
+
+    def _load_classifier(self, path: str, max_unknown_share: float) -> ClassifierEvidence | None:
+        """The place classifier, or None (off); a file that cannot serve the map's categories
+        is a start-up error, as an invalid parameter is."""
+        if not path:
+            return None
+        categories = self.mapper.topo_map.categories
+        try:
+            evidence = ClassifierEvidence.for_categories(load_place_classifier(path), categories, max_unknown_share)
+        except (ClassifierFileError, ClassifierEvidenceError) as exc:
+            raise ParameterValueError(f"classifier_model_path: {exc}") from exc
+        self.get_logger().info(f"place evidence from the classifier {path} ({', '.join(categories)})")
+        return evidence
 
     # ------------------------------------------------------------------ inputs
     def _reject(self, what: str, reason: str) -> None:
@@ -156,6 +177,7 @@ class TopoMapperNode(Node):
         moved = self._last_pose is None or math.hypot(x - self._last_pose[0], y - self._last_pose[1]) >= self.params["min_update_distance"]
         if not (moved or self._pending_grid is not None or self._pending_evidence is not None):
             return
+        new_grid = self._pending_grid is not None
         try:
             update = self.mapper.update(self._pending_grid, (x, y), self._pending_evidence)
         except MapperInputError as exc:
@@ -169,6 +191,11 @@ class TopoMapperNode(Node):
         self._last_pose = (x, y)
         touched = [p.id for p in (*update.added_places, *update.changed_places) if not p.placeholder]
         labelled = self.params["label_visited_from_rooms"] and self._label_visited(touched)
+        if self.classifier is not None:
+            # a new grid can change what every place sees; otherwise only the places this update touched
+            topo_map = self.mapper.topo_map
+            ids = list(topo_map.places) if new_grid else [p.id for p in (*update.added_places, *update.changed_places) if p.id in topo_map]
+            labelled = self.classifier.label(topo_map, self.mapper.grid, ids) > 0 or labelled
         if not update.empty or labelled:
             self._publish(msg.header.stamp)
 
