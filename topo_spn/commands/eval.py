@@ -6,6 +6,11 @@ maps or their largest component) and every fold of the chosen split groups
 template model and the baselines on the fold's training maps and runs the protocols of
 docs/design.md §8 on its test maps; prints one table per (data setting, group, protocol) and
 optionally writes everything as JSON, one section per data setting.
+
+With ``--classifier`` it runs the classifier-evidence protocol instead
+(:mod:`topo_spn.evaluation.classifier_protocol`): the place classifier's likelihoods as the
+only evidence at visited places, scored for the classifier alone, the template model and the
+pairwise MRF (default data setting thesis4+UN).
 """
 
 from __future__ import annotations
@@ -41,6 +46,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--place-grid", nargs="?", const="default", metavar="YAML",
         help="also evaluate the place-grid SPN (settings: config/training/place_grid.yaml or YAML)",
     )
+    parser.add_argument(
+        "--classifier", nargs="?", const="default", metavar="YAML",
+        help="instead of the protocols: the place classifier's likelihoods as evidence, classifier alone vs "
+        "template model vs pairwise MRF (settings: config/training/place_classifier.yaml or YAML; "
+        "default data setting thesis4+UN)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the full report as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run)
@@ -64,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     if cold is None:
         print(f"eval: give --cold DIR (or set ${COLD_ENV})", file=sys.stderr)
         return 2
+    if args.classifier is not None:
+        return run_classifier(args, cold)
     try:
         data = data_settings(DEFAULT_DATA_SETTINGS if args.data is None else _names(args.data))
         training = TrainingSettings.from_yaml(args.config or default_settings_path())
@@ -87,6 +100,47 @@ def run(args: argparse.Namespace) -> int:
     print(format_reports(reports))
     if args.json is not None:
         write_json(reports, args.json)
+        print(f"\neval: wrote {args.json}")
+    return 0
+
+
+def run_classifier(args: argparse.Namespace, cold: Path) -> int:
+    """``--classifier``: the classifier-evidence protocol on every ``--data`` setting and ``--groups`` group."""
+    import json
+
+    from topo_spn.classifier import ClassifierError
+    from topo_spn.classifier.settings import ClassifierSettings
+    from topo_spn.classifier.settings import default_settings_path as classifier_settings_path
+    from topo_spn.data.cold import ColdFormatError
+    from topo_spn.evaluation.classifier_protocol import (
+        format_classifier_report,
+        load_scanned_maps,
+        run_classifier_evaluation,
+    )
+    from topo_spn.evaluation.data import DataSettingError, data_settings
+    from topo_spn.evaluation.runner import EvaluationError
+    from topo_spn.evaluation.splits import SplitError
+    from topo_spn.graph.categories import CategorySetError
+    from topo_spn.models.template_config import TemplateConfigError, TrainingSettings, default_settings_path
+    from topo_spn.models.template_model import TemplateModelError
+
+    progress = not args.no_progress
+    try:
+        data = data_settings(("thesis4+UN",) if args.data is None else _names(args.data))
+        training = TrainingSettings.from_yaml(args.config or default_settings_path())
+        path = classifier_settings_path() if args.classifier == "default" else Path(args.classifier)
+        classifier = ClassifierSettings.from_yaml(path).model
+        reports = [
+            run_classifier_evaluation(load_scanned_maps(cold, d, progress), training, classifier, _names(args.groups), d, progress)
+            for d in data
+        ]
+    except (OSError, ColdFormatError, CategorySetError, DataSettingError, TemplateConfigError, TemplateModelError,
+            EvaluationError, SplitError, ClassifierError) as exc:
+        print(f"eval: {exc}", file=sys.stderr)
+        return 1
+    print("\n\n".join(format_classifier_report(r) for r in reports))
+    if args.json is not None:
+        args.json.write_text(json.dumps({r.data: r.to_json() for r in reports}, indent=2, allow_nan=True) + "\n")
         print(f"\neval: wrote {args.json}")
     return 0
 

@@ -1,10 +1,12 @@
-"""``topo-spn train [BAGS...] [--cold DIR] --out MODEL [--method template|place_grid]``:
-train a model (the template method by default, or the place-grid SPN).
+"""``topo-spn train [BAGS...] [--cold DIR] --out MODEL [--method template|place_grid|place_classifier]``:
+train a model (the template method by default, the place-grid SPN, or the place classifier).
 
 Training maps come from sequence bags (``topo-spn import-cold`` or ``topo-spn synth``
 output: a bag folder, or a folder searched recursively for bags) and/or straight from a
 COLD data folder. Their raw labels are mapped with the settings file's category set; the
 model (categories, templates, template SPNs, novelty calibration) is written to one file.
+The place classifier learns from the occupancy grid around each labelled visited place
+(a ray-cast scan), so it reads the whole sequences (grids included), not only their maps.
 """
 
 from __future__ import annotations
@@ -17,17 +19,19 @@ from pathlib import Path
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "train",
-        help="train the template model on labelled maps (bags and/or COLD)",
+        help="train the template model (or another method) on labelled maps (bags and/or COLD)",
         description="Partition every training map, train one SPN per template and write the model file.",
     )
     parser.add_argument("bags", nargs="*", type=Path, metavar="BAGS", help="sequence bags, or folders holding bags")
     parser.add_argument("--cold", type=Path, metavar="DIR", help="also train on every map of this COLD data folder")
     parser.add_argument("--building", help="with --cold: only this building (Stockholm or Freiburg)")
     parser.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model file to write")
-    parser.add_argument("--method", choices=("template", "place_grid"), default="template", help="which model to train")
+    parser.add_argument(
+        "--method", choices=("template", "place_grid", "place_classifier"), default="template", help="which model to train"
+    )
     parser.add_argument(
         "--config", type=Path, metavar="YAML",
-        help="training settings (default: config/training/template.yaml or place_grid.yaml)",
+        help="training settings (default: config/training/<method>.yaml)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run)
@@ -78,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     if (problem := out_problem(args.out, [*bags, *([args.cold] if args.cold is not None else [])])) is not None:
         print(f"train: {problem}", file=sys.stderr)
         return 2
+    if args.method == "place_classifier":
+        return train_place_classifier(args, bags)
     try:
         if place_grid:
             settings = PlaceGridSettings.from_yaml(args.config or place_grid_settings_path())
@@ -109,5 +115,43 @@ def run(args: argparse.Namespace) -> int:
     reference = model.calibration.reference
     if reference.size:
         print(f"  novelty calibration: per-place log-likelihood of {reference.size} maps, median {float(reference[reference.size // 2]):.4f}")
+    print(f"train: wrote {args.out}")
+    return 0
+
+
+def train_place_classifier(args: argparse.Namespace, bags: list[Path]) -> int:
+    """``--method place_classifier``: scans of the labelled visited places of every sequence
+    (bags, then COLD), one classifier trained on them (seeded by the settings' ``seed``),
+    written with :func:`~topo_spn.classifier.save_place_classifier`."""
+    from tqdm.auto import tqdm
+
+    from topo_spn.classifier import (
+        ClassifierError, PlaceClassifier, SampleError, ScanError, place_samples, save_place_classifier,
+    )
+    from topo_spn.classifier.settings import ClassifierSettings, default_settings_path
+    from topo_spn.data.bags import BagError, read_sequence_bag
+    from topo_spn.data.cold import ColdFormatError, iter_cold_sequences
+    from topo_spn.graph.categories import CategorySetError, load_category_set
+
+    progress = not args.no_progress
+    try:
+        settings = ClassifierSettings.from_yaml(args.config or default_settings_path())
+        category_set = load_category_set(settings.data.categories)
+        sequences = [read_sequence_bag(bag) for bag in tqdm(bags, desc="bags", unit="bag", disable=not progress)]
+        if args.cold is not None:
+            sequences += iter_cold_sequences(args.cold, args.building, progress=progress)
+        if not sequences:
+            print("train: no training maps (give BAGS and/or --cold DIR)", file=sys.stderr)
+            return 2
+        samples = place_samples(sequences, category_set, settings.model.scan, settings.data.drop_unknown)
+        classifier = PlaceClassifier.train(samples, settings.model, category_set=category_set.name)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        save_place_classifier(args.out, classifier)
+    except (OSError, BagError, ColdFormatError, CategorySetError, ClassifierError, SampleError, ScanError) as exc:
+        print(f"train: {exc}", file=sys.stderr)
+        return 1
+    counts = " ".join(f"{c} {n}" for c, n in zip(classifier.categories, samples.class_counts().tolist()))
+    print(f"train: place_classifier on {len(sequences)} sequences, {len(samples)} places ({counts})")
+    print(f"  calibration temperature {classifier.temperature:.3f}")
     print(f"train: wrote {args.out}")
     return 0

@@ -205,7 +205,7 @@ def evaluate_fold(split: Split, methods: Sequence[PlaceMethod], settings: EvalSe
     return outcomes
 
 
-def _in_data_setting(maps: Sequence[EvalMap], training: TrainingSettings, data: DataSetting) -> TrainingSettings:
+def in_data_setting(maps: Sequence[EvalMap], training: TrainingSettings, data: DataSetting) -> TrainingSettings:
     """``training`` with the data section of ``data`` (the models learn its category set),
     once the maps are checked to be in that setting's categories."""
     expected = load_category_set(data.categories).categories(data.drop_unknown)
@@ -229,7 +229,7 @@ def run_evaluation(
     data setting, which replaces the data section of ``training``; without, they are in
     ``training.data``'s."""
     if data is not None:
-        training = _in_data_setting(maps, training, data)
+        training = in_data_setting(maps, training, data)
     if settings.partitions is not None:
         k, attempts = settings.partitions, training.model.attempts
         model = replace(training.model, partitions=k, attempts=None if attempts is None else max(attempts, k))
