@@ -31,6 +31,8 @@ def test_demo_maps_infers_and_reports(ros_env, tmp_path):
     accuracy = re.search(r"completion of placeholders .*: ([0-9.]+) on (\d+) placeholders \(majority class: ([0-9.]+)\)", text)
     assert accuracy and int(accuracy.group(2)) > 0
     assert 0.0 <= float(accuracy.group(1)) <= 1.0
+    visited = re.search(r"visited places: their own evidence alone ([0-9.]+), with the map \(MPE\) ([0-9.]+) on (\d+) places", text)
+    assert visited and int(visited.group(3)) > 0, text  # the classifier labelled them: no /rooms replayed
     novelty = re.search(r"novelty of the real floor: ([0-9.]+); with 1PO<->2PO swapped: ([0-9.]+)", text)
     assert novelty and all(0.0 <= float(v) <= 1.0 for v in novelty.groups())
     assert re.search(r"inference latency .*: median [0-9.]+ ms", text)

@@ -22,6 +22,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--rate", type=float, default=8.0, help="replay speed factor (default 8)")
     parser.add_argument("--partitions", type=int, default=40, help="K of the instance SPN (default 40)")
     parser.add_argument("--tour-poses", type=int, default=None, help="replay only the first N poses (quick runs)")
+    parser.add_argument(
+        "--labels", choices=("classifier", "rooms"), default="classifier",
+        help="evidence of visited places: a place classifier (default, as on a robot) or the room annotations",
+    )
     parser.set_defaults(func=run)
 
 
@@ -32,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         print("topo-spn demo: --floors must be at least 2 (one is held out)", file=sys.stderr)
         return 2
     start = time.monotonic()
-    config = DemoConfig(args.out, args.floors, args.seed, args.rate, args.partitions, tour_poses=args.tour_poses)
+    config = DemoConfig(args.out, args.floors, args.seed, args.rate, args.partitions, tour_poses=args.tour_poses, labels=args.labels)
     try:
         report = run_demo(config)
     except (DemoError, ValueError) as exc:

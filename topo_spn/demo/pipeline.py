@@ -5,8 +5,10 @@
    offline by the same mapper (so the model learns the maps it will be asked about);
 3. ``topo_mapper`` and ``spn_inference`` started as separate processes, and
    ``topo-spn record`` of their output;
-4. ``topo-spn replay`` of the held-out floor's /map, /amcl_pose and /rooms (the mapper labels
-   the places it visits from the rooms: the stand-in for a place classifier);
+4. ``topo-spn replay`` of the held-out floor's /map and /amcl_pose: the mapper gives the
+   places it maps a place classifier's likelihoods (trained on the other floors) as
+   evidence, as on a robot; with ``labels="rooms"`` it replays /rooms too and labels the
+   visited places from the annotations instead (the earlier stand-in, for comparison);
 5. the report (:mod:`topo_spn.demo.report`) and a PNG of the final semantic map.
 
 The child processes get their own ROS_DOMAIN_ID and localhost-only discovery, so the demo
@@ -26,6 +28,7 @@ from pathlib import Path
 
 import torch
 
+from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples, save_place_classifier
 from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.synth import write_floors
 from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, Recording, evaluate
@@ -36,6 +39,9 @@ from topo_spn.models.loading import load_model
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.spn.learning import FitConfig
+
+
+LABEL_SOURCES = ("classifier", "rooms")
 
 
 class DemoError(RuntimeError):
@@ -51,6 +57,11 @@ class DemoConfig:
     partitions: int = 40
     domain_id: int = 0  # 0: derived from the process id
     tour_poses: int | None = None  # replay only the first poses of the tour (tests)
+    labels: str = "classifier"  # where visited places' evidence comes from: "classifier" or "rooms"
+
+    def __post_init__(self) -> None:
+        if self.labels not in LABEL_SOURCES:
+            raise ValueError(f"labels must be one of {LABEL_SOURCES}, got {self.labels!r}")
 
     def environment(self) -> dict[str, str]:
         domain = self.domain_id or 101 + os.getpid() % 100
@@ -72,6 +83,20 @@ def train_model(bags: list[Path], model_path: Path) -> float:
     torch.set_num_threads(1)  # these SPNs are small: one thread is much faster than two
     try:
         TemplateModel.train(maps, config, category_set="thesis4", progress=False).save(model_path)
+    finally:
+        torch.set_num_threads(threads)
+    return time.perf_counter() - start
+
+
+def train_classifier(bags: list[Path], path: Path) -> float:
+    """Train the demo's place classifier on the visited places of the floors in ``bags``
+    (their grids and labelled maps; thesis4 with UN kept); returns the seconds it took."""
+    start = time.perf_counter()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        samples = place_samples([read_sequence_bag(bag) for bag in bags], load_category_set("thesis4"))
+        save_place_classifier(path, PlaceClassifier.train(samples, ClassifierConfig(), category_set="thesis4"))
     finally:
         torch.set_num_threads(threads)
     return time.perf_counter() - start
@@ -128,11 +153,19 @@ def run_demo(config: DemoConfig) -> DemoReport:
     seconds = train_model(train_bags, model_path)
     _say(f"mapped and trained a template model on {len(train_bags)} floors in {seconds:.1f} s -> {model_path}")
 
+    if config.labels == "classifier":
+        classifier_path = out / "classifier.tspn"
+        seconds = train_classifier(train_bags, classifier_path)
+        _say(f"trained a place classifier on the same floors in {seconds:.1f} s -> {classifier_path}")
+        labelling, replayed = ["-p", f"classifier_model_path:={classifier_path}"], ["/map", "/amcl_pose"]
+    else:
+        labelling, replayed = ["-p", "label_visited_from_rooms:=true"], ["/map", "/amcl_pose", "/rooms"]
+
     recorded = out / "recorded"
     shutil.rmtree(recorded, ignore_errors=True)
     children = _Children(config.environment(), out)
     try:
-        mapper = children.start("topo_mapper", "-m", "topo_spn.ros.mapper_node", "--ros-args", "-p", "label_visited_from_rooms:=true")
+        mapper = children.start("topo_mapper", "-m", "topo_spn.ros.mapper_node", "--ros-args", *labelling)
         inference = children.start(
             "spn_inference", "-m", "topo_spn.ros.inference_node", "--ros-args",
             "-p", f"model_path:={model_path}", "-p", f"partitions:={config.partitions}",
@@ -141,7 +174,7 @@ def run_demo(config: DemoConfig) -> DemoReport:
         _say(f"replaying {held_out.name} ({len(held_out.poses)} poses) at {config.rate:g}x through topo_mapper and spn_inference")
         replay = children.start(
             "replay", "-m", "topo_spn.cli", "replay", str(held_out_bag), "--rate", str(config.rate),
-            "--topics", "/map", "/amcl_pose", "/rooms", "--wait-for-subscribers", "30", "--hold", "2",
+            "--topics", *replayed, "--wait-for-subscribers", "30", "--hold", "2",
         )
         if replay.wait(timeout=600) != 0:
             raise DemoError(f"replay failed (code {replay.returncode}); see {out / 'replay.log'}")

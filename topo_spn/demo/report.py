@@ -37,6 +37,9 @@ class DemoReport:
     placeholder_accuracy: float  # MPE vs ground truth over placeholders with a known class
     placeholder_majority_accuracy: float  # the most frequent observed class, for comparison
     scored_placeholders: int
+    visited_evidence_accuracy: float  # argmax of the visited places' own evidence (NaN: none had any)
+    visited_accuracy: float  # MPE vs ground truth over visited places with a known class
+    scored_visited: int
     novelty_real: float
     novelty_swapped: float
     latency_ms_median: float  # recorder's receipt of /topo_map revision r -> of its /semantic_map
@@ -49,6 +52,8 @@ class DemoReport:
             f"completion of placeholders (MPE vs the floor's ground truth): "
             f"{self.placeholder_accuracy:.3f} on {self.scored_placeholders} placeholders "
             f"(majority class: {self.placeholder_majority_accuracy:.3f})",
+            f"visited places: their own evidence alone {self.visited_evidence_accuracy:.3f}, with the map (MPE) "
+            f"{self.visited_accuracy:.3f} on {self.scored_visited} places",
             f"novelty of the real floor: {self.novelty_real:.3f}; with {SWAP[0]}<->{SWAP[1]} swapped: "
             f"{self.novelty_swapped:.3f}   (0.5 typical, 1 unlike any training floor)",
             f"inference latency (map received -> beliefs received): median {self.latency_ms_median:.1f} ms, "
@@ -107,7 +112,10 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
     arrays = final_map.arrays()
     mpe = final_beliefs.most_likely_by_id()
     scored = [(pid, t) for pid, t, ph in zip(arrays.ids, truth, arrays.placeholder) if ph and t is not None]
-    observed = [p.category for p in final_map.places.values() if p.category is not None]
+    visited = [i for i, (t, ph) in enumerate(zip(truth, arrays.placeholder)) if not ph and t is not None]
+    own = [final_map.categories[int(np.argmax(arrays.evidence[i]))] if arrays.has_evidence[i] else final_map.places[int(arrays.ids[i])].category
+           for i in visited]
+    observed = [p.category for p in final_map.places.values() if p.category is not None] or [c for c in own if c is not None]
     majority = statistics.mode(observed) if observed else None
     return DemoReport(
         places=len(final_map),
@@ -118,6 +126,9 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
         placeholder_accuracy=_mean([mpe.get(int(pid)) == t for pid, t in scored]),
         placeholder_majority_accuracy=_mean([majority == t for _, t in scored]),
         scored_placeholders=len(scored),
+        visited_evidence_accuracy=_mean([o == truth[i] for o, i in zip(own, visited)]),
+        visited_accuracy=_mean([mpe.get(int(arrays.ids[i])) == truth[i] for i in visited]),
+        scored_visited=len(visited),
         novelty_real=model.infer(final_map, partitions=partitions).novelty,
         novelty_swapped=model.infer(swapped(final_map, SWAP), partitions=partitions).novelty,
         latency_ms_median=statistics.median(latencies) if latencies else math.nan,
