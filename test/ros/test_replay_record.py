@@ -74,6 +74,9 @@ def test_replay_and_train_refuse_a_missing_topic_a_flipped_bit_and_a_truncated_b
         result = run_python(ros_env, "-m", "topo_spn.cli", *command)
         assert result.returncode == 1 and f"{data_file}: chunk" in result.stderr and "fails its CRC" in result.stderr, result.stderr
     assert not (tmp_path / "m.tspn").exists()
+    result = run_python(ros_env, "-m", "topo_spn.cli", "replay", str(source), "--hold", "0", "--skip-corrupt")
+    assert result.returncode == 0 and "warning" in result.stderr and "fails its CRC" in result.stderr, result.stderr
+    assert "replayed" in result.stdout
     data_file.write_bytes(intact[:200])
     result = run_python(ros_env, "-m", "topo_spn.cli", "replay", str(source), "--hold", "0")
     assert result.returncode == 1 and str(source) in result.stderr

@@ -21,6 +21,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--hold", type=float, default=1.0, metavar="S",
         help="keep publishing latched topics for S seconds after the last message (-1: until Ctrl-C)",
     )
+    parser.add_argument(
+        "--skip-corrupt", action="store_true",
+        help="replay what can be read of a damaged bag (messages that fail to decode are skipped) instead of refusing it",
+    )
     parser.set_defaults(func=run)
 
 
@@ -34,7 +38,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         with tool_node("topo_spn_replay") as node:
-            stats = BagReplayer(node, args.bag, args.topics, args.rate).play(args.wait_for_subscribers)
+            replayer = BagReplayer(node, args.bag, args.topics, args.rate, skip_corrupt=args.skip_corrupt)
+            stats = replayer.play(args.wait_for_subscribers)
+            for warning in stats.warnings:
+                print(f"topo-spn replay: warning: {warning}", file=sys.stderr, flush=True)
             print(f"replayed {stats.messages} messages on {', '.join(stats.topics)} in {stats.duration_s:.2f} s", flush=True)
             deadline = time.monotonic() + args.hold
             while args.hold < 0 or time.monotonic() < deadline:

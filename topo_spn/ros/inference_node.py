@@ -146,6 +146,8 @@ class SpnInferenceNode(Node):
             try:
                 self._process(msg)
             except Exception as exc:  # a bug in inference must not stop the node: log and go on
+                if self._stopping or not self.context.ok():  # shutting down: the publishers are gone
+                    return
                 self.stats["maps_rejected"] += 1
                 self.get_logger().error(f"inference failed on TopologicalMap revision {msg.revision}: {type(exc).__name__}: {exc}")
 
