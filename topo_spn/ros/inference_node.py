@@ -33,6 +33,7 @@ from topo_spn.graph.limits import DEFAULT_MAX_DEGREE, DEFAULT_MAX_PLACES, MapLim
 from topo_spn.models.loading import METHODS, LoadedModel, ModelLoadError, load_model
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg
 from topo_spn.ros.diagnostics import ERROR, OK, WARN, diagnostic_array
+from topo_spn.ros.guard import guarded
 from topo_spn.ros.markers import map_markers
 from topo_spn.ros.parameters import ParamSpec, declare
 from topo_spn.ros.qos import LATCHED
@@ -69,7 +70,7 @@ class SpnInferenceNode(Node):
         self._latest: TopologicalMap | None = None  # newest map not yet processed
         self._last: TopologicalMap | None = None  # newest map taken by the worker
         self._stopping = False
-        self.stats = {"maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_rejected": 0}
+        self.stats = {"maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_rejected": 0, "callback_errors": 0}
         self.last_inference_ms = float("nan")
         self.last_map_size = 0
         self.semantic_pub = self.create_publisher(SemanticMap, p["semantic_map_topic"], LATCHED)
@@ -117,6 +118,10 @@ class SpnInferenceNode(Node):
         except ModelLoadError as exc:
             self.get_logger().error(f"kept the current model: {exc}")
             return str(exc)
+        except Exception as exc:  # e.g. out of memory: still refuse, never take the node down
+            self.stats["callback_errors"] += 1
+            self.get_logger().error(f"kept the current model: {type(exc).__name__}: {exc}")
+            return f"{path}: {type(exc).__name__}: {exc}"
         if self.model is not None and set(model.categories) != set(self.model.categories):
             self.get_logger().info(
                 f"the new model's categories {list(model.categories)} differ from the previous model's: maps in"
@@ -126,6 +131,7 @@ class SpnInferenceNode(Node):
         return None
 
     # ------------------------------------------------------------------ maps
+    @guarded("a TopologicalMap")
     def _on_map(self, msg: TopologicalMap) -> None:
         with self._lock:
             self.stats["maps_received"] += 1
