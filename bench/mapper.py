@@ -4,6 +4,7 @@
     .venv/bin/python bench/mapper.py --quality       # per-floor checks on the COLD floors
     .venv/bin/python bench/mapper.py --quality --all # ... on every COLD sequence
     .venv/bin/python bench/mapper.py --figure docs/mapped_floor.png
+    .venv/bin/python bench/mapper.py --classifier    # ... plus place-classifier evidence per update
 
 Timing: a tour of ~100 poses (a COLD sequence's place positions, driven every 0.5 m) over a
 4992 x 4992 COLD grid, then over the same grid tiled to 2x and 4x the cells (the tour in the
@@ -11,6 +12,10 @@ first tile): an update works in a window around the robot, so its time must not 
 along the whole tour as the map fills up. Without
 the COLD data (``$TOPO_SPN_COLD_DIR``, default ``../shared/data/cold``) a synthetic floor
 padded to the COLD size is used.
+
+With ``--classifier`` the timing also scores, after each update, the places it touched with
+a place classifier (trained here on synthetic floors), as ``topo_mapper`` does with
+``classifier_model_path``, and then every place once, as after a new grid.
 """
 
 from __future__ import annotations
@@ -97,6 +102,34 @@ def bench_timing(config: MapperConfig, poses: int = 100) -> None:
               f"median {np.median(ms[part]):.1f} ms, p90 {np.percentile(ms[part], 90):.1f} ms")
 
 
+def bench_classifier(config: MapperConfig, poses: int = 150) -> None:
+    from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples
+    from topo_spn.data.synth import generate_floors
+    from topo_spn.graph.categories import load_category_set
+    from topo_spn.mapping.classifier_evidence import ClassifierEvidence
+
+    what, grid, whole = _timing_input()
+    classifier = PlaceClassifier.train(place_samples(generate_floors(4, seed=1), load_category_set("thesis4")), ClassifierConfig())
+    mapper = TopologicalMapper(("DW", "CR", "1PO", "2PO"), config)
+    evidence = ClassifierEvidence.for_categories(classifier, mapper.topo_map.categories)
+    update_ms, scoring_ms = [], []
+    for i, position in enumerate(whole[:poses]):
+        start = time.perf_counter()
+        update = mapper.update(grid if i == 0 else None, position)
+        mid = time.perf_counter()
+        touched = [p.id for p in (*update.added_places, *update.changed_places) if p.id in mapper.topo_map]
+        evidence.label(mapper.topo_map, mapper.grid, touched)
+        if i:
+            update_ms.append((mid - start) * 1e3)
+            scoring_ms.append((time.perf_counter() - mid) * 1e3)
+    start = time.perf_counter()
+    evidence.label(mapper.topo_map, mapper.grid, list(mapper.topo_map.places))
+    every_ms = (time.perf_counter() - start) * 1e3
+    print(f"{what}, {len(update_ms) + 1} poses: update median {np.median(update_ms):.1f} ms (p90 {np.percentile(update_ms, 90):.1f}); "
+          f"classifier on the touched places median {np.median(scoring_ms):.1f} ms (p90 {np.percentile(scoring_ms, 90):.1f}, "
+          f"max {max(scoring_ms):.1f}); all {len(mapper.topo_map)} places once {every_ms:.0f} ms")
+
+
 def bench_quality(config: MapperConfig, every: bool) -> None:
     from topo_spn.data.cold import find_cold_sequences, load_cold_sequence
 
@@ -148,9 +181,12 @@ def main() -> None:
     parser.add_argument("--quality", action="store_true", help="per-floor checks on the COLD floors")
     parser.add_argument("--all", action="store_true", help="with --quality: every COLD sequence")
     parser.add_argument("--figure", type=Path, help="write a PNG of a mapped COLD floor")
+    parser.add_argument("--classifier", action="store_true", help="time place-classifier evidence per update")
     args = parser.parse_args()
     config = MapperConfig()
-    if args.figure:
+    if args.classifier:
+        bench_classifier(config)
+    elif args.figure:
         draw_figure(config, args.figure)
     elif args.quality:
         bench_quality(config, args.all)
