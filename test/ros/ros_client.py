@@ -36,3 +36,19 @@ class Client:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def latest_stat(diagnostics: list[Any], key: str) -> int:
+    """The highest value of counter ``key`` in the first status of the /diagnostics messages
+    received so far (counters only grow; 0 before any)."""
+    values = [int({kv.key: kv.value for kv in d.status[0].values}.get(key, 0)) for d in diagnostics]
+    return max(values, default=0)
+
+
+def publish_each_until_rejected(client: Client, publisher: Any, diagnostics: list[Any], msgs: list[Any], counter: str = "maps_rejected") -> None:
+    """Publish ``msgs`` one at a time, each after the node's ``counter`` on /diagnostics has
+    counted the previous one: every bad input must be refused on its own, not coalesced away."""
+    start = latest_stat(diagnostics, counter)
+    for count, msg in enumerate(msgs, start=1):
+        publisher.publish(msg)
+        client.spin_until(lambda: latest_stat(diagnostics, counter) >= start + count, 20, f"rejection of input {count}")

@@ -17,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 from processes import process_group
-from ros_client import Client
+from ros_client import Client, latest_stat, publish_each_until_rejected
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
 from topo_spn.data.synth import generate_floors
@@ -39,13 +39,6 @@ def model_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "model.tspn"
     TemplateModel.train(maps, config, category_set="thesis4", progress=False).save(path)
     return path
-
-
-def _stat(diagnostics: list[DiagnosticArray], key: str) -> int:
-    if not diagnostics:
-        return 0
-    values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
-    return int(values.get(key, 0))
 
 
 def _star(n: int) -> TopologicalMap:
@@ -106,8 +99,7 @@ def test_spn_inference_survives_hostile_maps(ros_env, model_path):
             client.spin_until(lambda: publisher.get_subscription_count() > 0, 30, "the node's subscription")
             for count, msg in enumerate(bad, start=1):
                 msg.revision = 100 + count
-                publisher.publish(msg)
-                client.spin_until(lambda: _stat(diagnostics, "maps_rejected") >= count, 20, f"rejection of input {count}")
+            publish_each_until_rejected(client, publisher, diagnostics, bad)
             good = topo_map_to_msg(example_map())
             good.revision = 999
             publisher.publish(good)
@@ -166,20 +158,13 @@ def test_topo_mapper_survives_hostile_grids_and_poses(ros_env):
             grids = client.node.create_publisher(OccupancyGrid, "/map", LATCHED)
             poses = client.node.create_publisher(PoseWithCovarianceStamped, "/amcl_pose", STREAM)
             client.spin_until(lambda: grids.get_subscription_count() > 0 and poses.get_subscription_count() > 0, 30, "subscriptions")
-            count = 0
-            for grid in bad_grids:
-                grids.publish(grid)
-                count += 1
-                client.spin_until(lambda: _stat(diagnostics, "inputs_rejected") >= count, 20, f"rejection of grid {count}")
+            publish_each_until_rejected(client, grids, diagnostics, bad_grids, "inputs_rejected")
             grids.publish(_grid())
-            client.spin_until(lambda: _stat(diagnostics, "grids_received") > len(bad_grids), 20, "the good grid")
-            for pose in bad_poses:
-                poses.publish(pose)
-                count += 1
-                client.spin_until(lambda: _stat(diagnostics, "inputs_rejected") >= count, 20, f"rejection of pose {count}")
+            client.spin_until(lambda: latest_stat(diagnostics, "grids_received") > len(bad_grids), 20, "the good grid")
+            publish_each_until_rejected(client, poses, diagnostics, bad_poses, "inputs_rejected")
             while not maps:  # a good pose in the good grid: the mapper maps again
                 poses.publish(_pose(0.0, 0.0))
-                client.spin_until(lambda: bool(maps) or _stat(diagnostics, "poses_received") > len(bad_poses) + 20, 5, "a map")
+                client.spin_until(lambda: bool(maps) or latest_stat(diagnostics, "poses_received") > len(bad_poses) + 20, 5, "a map")
         finally:
             client.close()
         assert mapper.poll() is None

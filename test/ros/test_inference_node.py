@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from processes import process_group, run_python
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from ros_client import Client
+from ros_client import Client, latest_stat, publish_each_until_rejected
 from std_msgs.msg import Float64
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
@@ -124,7 +124,7 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
                 client.executor.spin_once(timeout_sec=0.0)
                 time.sleep(max(0.0, start + 0.02 * (msg.revision - 1) - time.monotonic()))
             client.spin_until(lambda: any(a.map_revision == 51 for a in answers), 60, "beliefs of the newest map")
-            client.spin_until(lambda: any(_stat(d, "maps_coalesced") > 0 for d in diagnostics), 10, "diagnostics")
+            client.spin_until(lambda: latest_stat(diagnostics, "maps_coalesced") > 0, 10, "diagnostics")
             time.sleep(1.0)
             client.executor.spin_once(timeout_sec=0.1)
         finally:
@@ -133,11 +133,6 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
     assert 51 in answered
     assert len(answered) < 25, f"{len(answered)} of 50 maps processed: stale maps were queued"
     assert len(answers[-1].place_ids) == len(growing[-1]) == len(big)
-
-
-def _stat(diagnostic: DiagnosticArray, key: str) -> int:
-    values = {kv.key: kv.value for kv in diagnostic.status[0].values}
-    return int(values.get(key, 0))
 
 
 def _bad_messages() -> dict[str, TopologicalMap]:
@@ -168,11 +163,9 @@ def test_bad_maps_are_rejected_and_the_node_keeps_working(ros_env, model_path):
             diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
             publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
             client.spin_until(lambda: publisher.get_subscription_count() > 0, 30, "the node's subscription")
-            for count, (revision, msg) in enumerate(enumerate(bad.values(), start=10), start=1):
+            for revision, msg in enumerate(bad.values(), start=10):
                 msg.revision = revision
-                publisher.publish(msg)
-                # one at a time: each must be rejected, not coalesced away
-                client.spin_until(lambda: any(_stat(d, "maps_rejected") >= count for d in diagnostics), 20, f"rejection {count}")
+            publish_each_until_rejected(client, publisher, diagnostics, list(bad.values()))
             good = topo_map_to_msg(example_map())
             good.revision = 99
             _publish_until_answered(client, publisher, good, answers)
