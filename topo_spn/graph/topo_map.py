@@ -290,10 +290,12 @@ class TopoMap:
         # in the order that place's edges were first added; each with its last cost
         low = np.where(edge_ids[:, 0] < edge_ids[:, 1], index[:, 0], index[:, 1])
         keys = np.minimum(index[:, 0], index[:, 1]) * (n + 1) + np.maximum(index[:, 0], index[:, 1])
-        _, first = np.unique(keys, return_index=True)
-        first = first[np.lexsort((first, low[first]))]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        last = np.zeros(first.size, dtype=np.int64)
+        np.maximum.at(last, inverse.ravel(), np.arange(keys.size))  # each edge's last occurrence
+        order = np.lexsort((first, low[first]))
+        first, last = first[order], last[order]
         pairs = np.sort(index[first], axis=1)
-        last_cost = {int(k): cst for k, cst in zip(keys.tolist(), costs.tolist())}
         topo_map._arrays = MapArrays(
             ids=ids.copy(),
             positions=positions.copy(),
@@ -302,7 +304,7 @@ class TopoMap:
             evidence=np.where(has_evidence[:, None], evidence, 1.0),
             has_evidence=has_evidence.copy(),
             edges=pairs.astype(np.int64).reshape(-1, 2),
-            costs=np.array([last_cost[int(k)] for k in keys[first].tolist()], dtype=np.float64),
+            costs=costs[last].copy(),
         )
         return topo_map
 

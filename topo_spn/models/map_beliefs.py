@@ -289,8 +289,10 @@ class MapBP:
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
         fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
         fixed[n] = True  # PAD slots
-        everything = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors]
-        keeps = [~fixed[f.index].all(dim=1) for f in self._factors] if skip_clamped else everything
+        if skip_clamped:
+            keeps = [~fixed[f.index].all(dim=1) for f in self._factors]
+        else:
+            keeps = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors]
         factors = [f.subset(keep) for f, keep in zip(self._factors, keeps)]
         exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
         log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
