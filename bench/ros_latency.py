@@ -1,7 +1,7 @@
 """Publish -> receipt latency of SemanticMap across processes (issue 8).
 
 Starts ``spn_inference`` in its own process with a template model trained here on
-synthetic floors, publishes TopologicalMaps of ~150 and ~1,000 places from this process
+synthetic floors, publishes TopologicalMaps of ~150, ~1,000 and ~10,000 places from this process
 and measures the time from publishing a map to receiving its SemanticMap (matched by
 revision). Two paths per size: the same map republished under new revisions (structure
 cached), and a growing map, each publication 1-3 places larger than the last (what a
@@ -31,7 +31,8 @@ from topo_spn.ros.conversions import topo_map_to_msg
 def _maps() -> tuple[list[TopoMap], dict[str, TopoMap]]:
     category_set = load_category_set("thesis4")
     floors = [category_set.apply(f.topo_map) for f in generate_floors(9, seed=11)]
-    return floors[:2], {"~150": disjoint_union(floors[7:9]), "~1000": disjoint_union(floors[1:8])}
+    building = disjoint_union([floors[1 + i % 8] for i in range(80)])  # a multi-floor building's worth
+    return floors[:2], {"~150": disjoint_union(floors[7:9]), "~1000": disjoint_union(floors[1:8]), "~10000": building}
 
 
 _revisions = itertools.count(1)
@@ -68,8 +69,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--partitions", type=int, default=40)
+    parser.add_argument("--sizes", nargs="+", default=["~150", "~1000", "~10000"], help="which map sizes to run")
     args = parser.parse_args()
     train, sized = _maps()
+    sized = {label: topo_map for label, topo_map in sized.items() if label in args.sizes}
     node_process = start_node(train_model(train), args.partitions)
     try:
         with bench_client("ros_latency_bench") as client:

@@ -12,6 +12,7 @@ import torch
 from topo_spn.graph.partition import partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.models.instance_spn import InstanceSPN
+from topo_spn.models.pattern_memo import PatternMemo
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
 
@@ -200,3 +201,50 @@ def test_regions_multiply_independent_mixtures(setup) -> None:
     assert float(total) == pytest.approx(1.0, abs=1e-9)
     with pytest.raises(ValueError, match="crosses regions"):
         InstanceSPN(parts, spns, regions=np.arange(graph.num_places))
+
+
+def test_warm_answers_with_pattern_memos_equal_cold_answers(setup) -> None:
+    """A sequence of one-row queries, each changing a few places (observed, unknown, soft),
+    answered warm (re-using unchanged occurrences) with pattern memos, gives what a fresh
+    instance without either gives; soft patterns are never remembered."""
+    graph, parts, spns, _, _, _ = setup
+    memos = {name: PatternMemo(C) for name in spns}
+    warm = InstanceSPN(parts, spns, regions=graph.components(), memos=memos)
+    cold = InstanceSPN(parts, spns, regions=graph.components())
+    rng = np.random.default_rng(5)
+    lam = torch.ones(1, graph.num_places, C, dtype=torch.float64)
+    for step in range(12):
+        for v in rng.choice(graph.num_places, size=2, replace=False):
+            kind = rng.integers(3)
+            lam[0, v] = 1.0 if kind == 0 else (torch.nn.functional.one_hot(torch.tensor(int(rng.integers(C))), C).double() if kind == 1 else torch.from_numpy(rng.random(C) + 0.1))
+        query, mpe = warm.answer(lam, warm=True)
+        expected_query, expected_mpe = cold.answer(lam)
+        torch.testing.assert_close(query.log_likelihood, expected_query.log_likelihood, atol=1e-9, rtol=0)
+        torch.testing.assert_close(query.marginals, expected_query.marginals, atol=1e-9, rtol=0)
+        torch.testing.assert_close(query.log_loo_ratio, expected_query.log_loo_ratio, atol=1e-9, rtol=0)
+        assert torch.equal(mpe.assignment, expected_mpe.assignment), f"step {step}"
+        torch.testing.assert_close(mpe.log_value, expected_mpe.log_value, atol=1e-9, rtol=0)
+    remembered = [memo for memo in memos.values() if memo.answers is not None]
+    assert remembered, "the discrete patterns were remembered"
+    for memo in remembered:
+        assert bool((memo.keys >= 0).all()) and memo.keys.unique().numel() == memo.keys.numel()
+        soft = torch.full((1, memo.answers.jacobian.shape[1], C), 0.5, dtype=torch.float64)
+        assert int(memo.codes(soft)[0]) == -1
+
+
+def test_an_inherited_instance_reuses_the_kept_occurrences(setup) -> None:
+    """An instance over the same partitions that inherits from another (every occurrence
+    kept) answers a warm query without evaluating any template SPN, and as a cold one."""
+    graph, parts, spns, _, _, _ = setup
+    lam = torch.ones(1, graph.num_places, C, dtype=torch.float64)
+    lam[0, :4] = torch.eye(C, dtype=torch.float64)[[0, 1, 2, 0]]
+    first = InstanceSPN(parts, spns)
+    first.answer(lam)
+    second = InstanceSPN(parts, spns)
+    second.inherit(first, [np.arange(len(o)) for o in parts.occurrences], np.arange(graph.num_places))
+    for group in second._groups:  # a template SPN evaluated now would fail loudly
+        object.__setattr__(group, "spn", None)
+    query, mpe = second.answer(lam, warm=True)
+    expected_query, expected_mpe = InstanceSPN(parts, spns).answer(lam)
+    torch.testing.assert_close(query.marginals, expected_query.marginals)
+    assert torch.equal(mpe.assignment, expected_mpe.assignment)

@@ -290,8 +290,9 @@ def test_infer_works_inside_inference_mode(model) -> None:
 
 def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch(model, floors) -> None:
     """Revisions growing by 1-3 places: each is partitioned from the previous one (valid exact
-    covers), its instance SPN gives what one built from scratch over the same partitions
-    gives (1e-5), and BP started from the previous revision's messages agrees with a cold
+    covers), its instance SPN (re-using the previous revision's answers for the occurrences
+    it kept) gives what one built from scratch over the same partitions gives (1e-5:
+    log-likelihood, per-place novelty, MPE), and BP started from the previous revision's messages agrees with a cold
     start over the same partitions (to about BP's tolerance)."""
     model.clear_cache()
     floor = floors[4]
@@ -306,7 +307,11 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
         structure.partitions.check_exact_cover()
         lam_t = torch.from_numpy(lam).to(torch.float32)[None]
         scratch = InstanceSPN(structure.partitions, model.spns, model._weights, regions=place_graph(revision).components())
-        assert result.log_likelihood == pytest.approx(float(scratch.log_likelihood(lam_t)[0]), abs=1e-5)
+        expected, expected_mpe = scratch.answer(lam_t)
+        assert result.log_likelihood == pytest.approx(float(expected.log_likelihood[0]), abs=1e-5)
+        observed = ~np.isnan(result.place_novelty)
+        np.testing.assert_allclose(result.place_novelty[observed], expected.log_loo_ratio[0].double().numpy()[observed], atol=1e-5)
+        np.testing.assert_array_equal(result.mpe, expected_mpe.assignment[0].numpy())
         cold = MapBP(structure.partitions, structure.edges, model._factors, model.config.bp).beliefs(lam_t)
         if cold.iterations < model.config.bp.iterations:  # converged (loopy BP need not)
             np.testing.assert_allclose(result.marginals, cold.marginals[0].double().numpy(), atol=5e-3)

@@ -11,7 +11,7 @@ import pytest
 
 from topo_spn.data.msg_types import semantic_map_from_msg
 from topo_spn.graph.examples import example_map
-from topo_spn.graph.topo_map import Place, maps_close
+from topo_spn.graph.topo_map import Place, TopoMap, maps_close
 from topo_spn.models.loading import Beliefs
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg, topo_map_to_msg
 
@@ -80,6 +80,23 @@ def test_arrays_from_a_message_equal_the_arrays_the_map_builds_itself():
     for field in ("ids", "positions", "placeholder", "category_index", "evidence", "has_evidence", "edges", "costs"):
         np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field), err_msg=field)
     assert 9.5 in fast.costs.tolist()
+
+
+def test_a_map_read_from_a_message_builds_its_dicts_only_when_asked():
+    """Inference reads only the arrays; the places and edges as dicts (one interpreter step
+    each) are built on first use, and are then the map the message was made from."""
+    topo_map = example_map()
+    read = msg_to_topo_map(topo_map_to_msg(topo_map))
+    assert read._pending is not None and len(read) == len(topo_map) and read.arrays().num_places == len(topo_map)
+    assert read._pending is not None  # still not built
+    assert maps_close(read, topo_map) and read._pending is None
+    plain = TopoMap(("CR", "DW"))
+    for place_id in (3, 1):
+        plain.add_place(Place(place_id, float(place_id), 0.0, False, "CR"))
+    plain.add_edge(3, 1, 2.0)
+    assert msg_to_topo_map(topo_map_to_msg(plain)) == plain  # equality builds the dicts first
+    read.add_place(Place(99, 0.0, 0.0, True))  # a change after the fact rebuilds the arrays
+    assert read.arrays().num_places == len(topo_map) + 1
 
 
 def test_semantic_map_carries_the_beliefs_as_arrays():

@@ -133,13 +133,15 @@ def greedy_cover(
 
 
 def _free_degree(graph: PlaceGraph, available: np.ndarray) -> np.ndarray:
-    """[K * N + 1] free neighbours of each (partition, place), flat; the last entry is a dummy."""
+    """[K * N + 1] free neighbours of each free (partition, place), flat (0 elsewhere; the
+    last entry is a dummy). Counted at the free places only: a map's next revision leaves
+    few of them (:mod:`topo_spn.graph.partition_update`), a fresh partitioning all."""
     num_parts, n = available.shape
-    nbrs = graph.neighbors
     free = np.zeros(num_parts * n + 1, dtype=np.int64)
-    for column in nbrs.T:  # D passes over [K, N]: no [K, N, D] temporary
+    part, place = np.nonzero(available)
+    for column in graph.neighbors[place].T:  # D passes: no [free places, D] temporary
         valid = column >= 0
-        free[:-1] += (available[:, np.maximum(column, 0)] & valid[None, :]).reshape(-1)
+        free[part * n + place] += valid & available[part, np.maximum(column, 0)]
     return free
 
 

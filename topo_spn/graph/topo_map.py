@@ -8,6 +8,7 @@ dicts for cheap updates and builds :class:`MapArrays` on demand, cached until th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,15 +53,17 @@ class MapArrays:
         return int(self.ids.shape[0])
 
 
-@dataclass
+@dataclass(eq=False)
 class TopoMap:
     """A topological map over a fixed, ordered category set."""
 
     categories: tuple[str, ...]
-    places: dict[int, Place] = field(default_factory=dict)
-    adjacency: dict[int, dict[int, float]] = field(default_factory=dict)
     revision: int = 0
+    _places: dict[int, Place] = field(default_factory=dict, repr=False)
+    _adjacency: dict[int, dict[int, float]] = field(default_factory=dict, repr=False)
     _arrays: MapArrays | None = field(default=None, repr=False, compare=False)
+    # a map made by from_arrays builds its dicts on first use (see there)
+    _pending: Callable[[], None] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.categories = tuple(self.categories)
@@ -68,9 +71,36 @@ class TopoMap:
             raise TopoMapError(f"duplicate categories in {self.categories}")
         self._category_lookup = {name: i for i, name in enumerate(self.categories)}
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TopoMap):
+            return NotImplemented
+        return (self.categories, self.revision, self.places, self.adjacency) == (other.categories, other.revision, other.places, other.adjacency)
+
+    @property
+    def places(self) -> dict[int, Place]:
+        """Places by id, in insertion order."""
+        self._materialize()
+        return self._places
+
+    @property
+    def adjacency(self) -> dict[int, dict[int, float]]:
+        """Each place's neighbours and edge costs."""
+        self._materialize()
+        return self._adjacency
+
+    @adjacency.setter
+    def adjacency(self, value: dict[int, dict[int, float]]) -> None:
+        self._materialize()
+        self._adjacency = value
+
+    def _materialize(self) -> None:
+        if self._pending is not None:
+            build, self._pending = self._pending, None
+            build()
+
     # ------------------------------------------------------------------ queries
     def __len__(self) -> int:
-        return len(self.places)
+        return self._arrays.num_places if self._pending is not None and self._arrays is not None else len(self.places)
 
     def __contains__(self, place_id: int) -> bool:
         return place_id in self.places
@@ -234,7 +264,9 @@ class TopoMap:
         [E, 2] names the ends by place id, ``arrays.costs`` gives their costs), checked as
         :meth:`add_place` and :meth:`add_edge` check one at a time: what a message of
         10,000 places needs without 10,000 interpreter steps of checks. The result's
-        :meth:`arrays` are ready (no rebuild); a repeated edge keeps its last cost.
+        :meth:`arrays` are ready (no rebuild); a repeated edge keeps its last cost. Its
+        ``places`` and ``adjacency`` dicts are built on first use: inference reads only
+        the arrays, and building 10,000 places and 15,000 edges as dicts cost 25 ms.
 
         Raises :class:`TopoMapError` with the first problem found."""
         topo_map = cls(categories, revision=revision)
@@ -271,21 +303,25 @@ class TopoMap:
             e = int(np.nonzero(bad_cost)[0][0])
             raise TopoMapError(f"edge {edge_ids[e, 0]}-{edge_ids[e, 1]} has invalid cost {costs[e]}")
         index = order[position]  # [E, 2] place indices
-        names = topo_map.categories
-        for i in range(n):
-            place_id = int(ids[i])
-            topo_map.places[place_id] = Place(
-                place_id,
-                float(positions[i, 0]),
-                float(positions[i, 1]),
-                bool(arrays.placeholder[i]),
-                None if category_index[i] < 0 else names[category_index[i]],
-                evidence[i].copy() if has_evidence[i] else None,
-            )
-            topo_map.adjacency[place_id] = {}
-        for (a, b), cost in zip(edge_ids.tolist(), costs.tolist()):
-            topo_map.adjacency[a][b] = cost
-            topo_map.adjacency[b][a] = cost
+
+        def build_dicts() -> None:  # one interpreter step per place and edge: only when asked
+            names = topo_map.categories
+            for i in range(n):
+                place_id = int(ids[i])
+                topo_map._places[place_id] = Place(
+                    place_id,
+                    float(positions[i, 0]),
+                    float(positions[i, 1]),
+                    bool(arrays.placeholder[i]),
+                    None if category_index[i] < 0 else names[category_index[i]],
+                    evidence[i].copy() if has_evidence[i] else None,
+                )
+                topo_map._adjacency[place_id] = {}
+            for (a, b), cost in zip(edge_ids.tolist(), costs.tolist()):
+                topo_map._adjacency[a][b] = cost
+                topo_map._adjacency[b][a] = cost
+
+        topo_map._pending = build_dicts
         # the arrays as _build_arrays orders them: edges by their smaller id's place, then
         # in the order that place's edges were first added; each with its last cost
         low = np.where(edge_ids[:, 0] < edge_ids[:, 1], index[:, 0], index[:, 1])

@@ -20,12 +20,18 @@ Occurrences with equal evidence (the same categories, or unknown, in the same sl
 evaluated once: a map has few categories and K partitions re-use its places, so a query
 costs the distinct patterns, not the K x occurrences (soft evidence on every place is the
 worst case: then only the repeats across partitions collapse).
+
+A map that changes a little from one query to the next (a robot's growing map, or new
+evidence at a few places) re-evaluates only the occurrences that are new or hold a place
+whose evidence changed: :meth:`InstanceSPN.answer` with ``warm=True`` keeps every other
+occurrence's answers from the previous one-row query, on this instance or on the previous
+revision's (:meth:`InstanceSPN.inherit`), docs/design.md "Growing maps".
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -34,7 +40,9 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.models.pattern_memo import PatternMemo, TemplateAnswers
 from topo_spn.spn.model import SPN, LogWeights
+from topo_spn.spn.scatter import add_at
 
 Mixing = Literal["posterior", "prior"]
 MIXINGS: tuple[Mixing, ...] = ("posterior", "prior")
@@ -44,6 +52,7 @@ MIXINGS: tuple[Mixing, ...] = ("posterior", "prior")
 class _Group:
     """All occurrences of one template: its SPN and weights, gather index and partition."""
 
+    group: int  # index of its template group in the partition set
     spn: SPN
     weights: LogWeights
     index: Tensor  # long [n, |T|], PAD slots -> the ones row (num_places)
@@ -52,6 +61,7 @@ class _Group:
     slot: Tensor  # long [n]: region * K + partition, the mixture component it belongs to
     categorical: Tensor | None  # [C] P(X = c) of a one-place template (closed form), else None
     max_product: Tensor | None  # [C] log max_y P(X = c, y) of a one-place template, else None
+    memo: PatternMemo | None  # the template's remembered answers on discrete patterns
 
     def values(self, evidence: Tensor, jacobian: bool) -> tuple[Tensor, Tensor | None]:
         """log S_T of patterns [U, |T|, C] and, if asked, d log S_T / d lam [U, |T|, C].
@@ -113,6 +123,9 @@ class InstanceSPN:
     K partitions each, ``S = prod_r 1/K sum_k prod_{g in P_k, g in r} S_T(g)``, so one
     region's evidence does not weigh the partitions of another. Without it there is one
     region, the thesis' ``1/K sum_k prod_{g in P_k}``.
+
+    ``memos`` (optional, per template name) remember the template SPNs' answers on
+    discrete evidence patterns across queries and instances (:mod:`topo_spn.models.pattern_memo`).
     """
 
     def __init__(
@@ -121,13 +134,14 @@ class InstanceSPN:
         spns: Mapping[str, SPN],
         weights: Mapping[str, LogWeights] | None = None,
         regions: np.ndarray | None = None,
+        memos: Mapping[str, PatternMemo] | None = None,
     ) -> None:
         self.num_places = n = partitions.num_places
         self.num_partitions = k = partitions.num_partitions
         region_of = np.zeros(n, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64)
         self.num_regions = int(region_of.max()) + 1 if n else 1
         groups = []
-        for occ in partitions.occurrences:
+        for group, occ in enumerate(partitions.occurrences):
             if len(occ) == 0:
                 continue
             spn = spns[occ.template.name]
@@ -146,8 +160,10 @@ class InstanceSPN:
                     categorical = spn.log_likelihood(states, w).exp()
                     max_product = spn.mpe(states, w).log_value
             slot = region_t * k + partition
-            groups.append(_Group(spn, w, index, partition, region_t, slot, categorical, max_product))
+            memo = memos.get(occ.template.name) if memos is not None else None
+            groups.append(_Group(group, spn, w, index, partition, region_t, slot, categorical, max_product, memo))
         self._groups = tuple(groups)
+        self._memory: _Memory | None = None
 
     # ------------------------------------------------------------------ values
     def _padded(self, lam: Tensor) -> Tensor:
@@ -156,16 +172,11 @@ class InstanceSPN:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
         return torch.cat([lam, torch.ones(lam.shape[0], 1, lam.shape[2], dtype=lam.dtype)], dim=1)
 
-    def _patterns(self, padded: Tensor) -> list[_Patterns]:
-        """Per template, the distinct evidence patterns of its occurrences (see :func:`_dedupe`)."""
-        codes = _place_codes(padded)
-        return [_dedupe(padded, codes, g.index) for g in self._groups]
-
     def _totals(self, occurrence_values: list[Tensor], batch: int, like: Tensor) -> Tensor:
         """[B, R * K] sum of each (region, partition)'s occurrence log values ([B, n] per template)."""
         totals = torch.zeros(batch, self.num_regions * self.num_partitions, dtype=like.dtype, device=like.device)
         for g, values in zip(self._groups, occurrence_values):
-            totals = totals.index_add(1, g.slot, values)
+            add_at(totals, 1, g.slot, values)
         return totals
 
     def _mixture(self, totals: Tensor) -> Tensor:
@@ -176,7 +187,11 @@ class InstanceSPN:
     def partition_log_values(self, lam: Tensor) -> Tensor:
         """[B, R * K] log of each (region, partition)'s product over its occurrences."""
         padded = self._padded(lam)
-        values = [g.values(pat.evidence, jacobian=False)[0][pat.inverse] for g, pat in zip(self._groups, self._patterns(padded))]
+        codes = _place_codes(padded)
+        values = []
+        for g in self._groups:
+            pat = _dedupe(padded, codes, g.index)
+            values.append(g.values(pat.evidence, jacobian=False)[0][pat.inverse])
         return self._totals(values, lam.shape[0], lam)
 
     def log_likelihood(self, lam: Tensor) -> Tensor:
@@ -207,68 +222,160 @@ class InstanceSPN:
         either way.
         """
         padded = self._padded(lam)
-        return self._query(lam, padded, self._patterns(padded), mixing)
+        codes = _place_codes(padded)
+        answers = [_evaluate(g, padded, codes, g.index, mpe=False) for g in self._groups]
+        return self._query(lam, padded, answers, mixing)
 
-    def answer(self, lam: Tensor, mixing: Mixing = "posterior") -> tuple[InstanceQuery, InstanceMPE]:
-        """:meth:`query` and :meth:`mpe` together, sharing the pattern search."""
+    def answer(self, lam: Tensor, mixing: Mixing = "posterior", warm: bool = False) -> tuple[InstanceQuery, InstanceMPE]:
+        """:meth:`query` and :meth:`mpe` together, sharing the pattern search.
+
+        ``warm`` (one batch row): re-use the previous one-row answer's per-occurrence values
+        (of this instance, or of the previous revision's, see :meth:`inherit`) for every
+        occurrence whose places kept their evidence, and evaluate the template SPNs only on
+        the others. The answers are the same as a cold query's."""
         padded = self._padded(lam)
-        patterns = self._patterns(padded)
-        return self._query(lam, padded, patterns, mixing), self._mpe(lam, padded, patterns)
+        one_row = lam.shape[0] == 1
+        memory = self._memory if warm and one_row else None
+        answers = self._answers(lam, padded, memory)
+        if one_row:
+            self._memory = _Memory(lam[0].clone(), tuple(answers), tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers))
+        return self._query(lam, padded, answers, mixing), self._mpe(lam, padded, answers)
 
-    def _query(self, lam: Tensor, padded: Tensor, patterns: list[_Patterns], mixing: Mixing) -> InstanceQuery:
+    def inherit(self, previous: InstanceSPN, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
+        """Take over ``previous``'s last one-row answers for the occurrences this instance
+        kept from its partitions (``kept[group]`` [n]: the occurrence's index in
+        ``previous``'s group, -1 if new; ``new_of_old`` maps its places to these, -1 if
+        removed), so that the next warm :meth:`answer` evaluates only the rest."""
+        memory = previous._memory
+        if memory is None:
+            return
+        old = {g.group: (a, known) for g, a, known in zip(previous._groups, memory.answers, memory.known)}
+        answers, known = [], []
+        for g in self._groups:
+            n, size, c = g.index.shape[0], g.index.shape[1], memory.lam.shape[1]
+            if g.group in old:  # rows of new occurrences copy row 0 but are not known
+                rows = torch.from_numpy(np.asarray(kept[g.group], dtype=np.int64))
+                previous_answer, previous_known = old[g.group]
+                answers.append(TemplateAnswers(*(f.index_select(1, rows.clamp_min(0)) for f in previous_answer.fields())))
+                known.append(previous_known[rows.clamp_min(0)] & (rows >= 0))
+            else:
+                answers.append(TemplateAnswers(
+                    torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, c, dtype=memory.lam.dtype),
+                    torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long),
+                ))
+                known.append(torch.zeros(n, dtype=torch.bool))
+        lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
+        survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
+        lam[survived[survived >= 0]] = memory.lam[survived >= 0]
+        self._memory = _Memory(lam, tuple(answers), tuple(known))
+
+    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> list[TemplateAnswers]:
+        """Every group's per-occurrence answers; with ``memory`` (one row), only the
+        occurrences that are not known or touch a place whose evidence changed are
+        evaluated, the rest copied."""
+        codes = _place_codes(padded)
+        if memory is None:
+            return [_evaluate(g, padded, codes, g.index) for g in self._groups]
+        dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
+        answers = []
+        for g, old, known in zip(self._groups, memory.answers, memory.known):
+            fresh = ~known | dirty[g.index].any(dim=1)
+            if not bool(fresh.any()):
+                answers.append(old)
+                continue
+            new = _evaluate(g, padded, codes, g.index[fresh])
+            rows = torch.nonzero(fresh)[:, 0]
+            answers.append(TemplateAnswers(*(mine.index_copy(1, rows, theirs) for mine, theirs in zip(old.fields(), new.fields()))))
+        return answers
+
+    def _query(self, lam: Tensor, padded: Tensor, answers: list[TemplateAnswers], mixing: Mixing) -> InstanceQuery:
         if mixing not in MIXINGS:
             raise ValueError(f"mixing must be one of {MIXINGS}, got {mixing!r}")
         batch = lam.shape[0]
-        values, jacobians = [], []
-        for g, pat in zip(self._groups, patterns):
-            unique_values, jacobian = g.values(pat.evidence, jacobian=True)
-            values.append(unique_values[pat.inverse])
-            jacobians.append(jacobian)
-        totals = self._totals(values, batch, lam)
+        totals = self._totals([a.value for a in answers], batch, lam)
         log_value = self._mixture(totals)
         regions = totals.view(batch, self.num_regions, self.num_partitions)
         posterior = torch.softmax(regions, dim=2).flatten(1)  # [B, R * K]: dlogS / dlog(product)
+        jacobians = [a.jacobian for a in answers]
         if mixing == "prior":  # one backward pass for both weightings: the posterior's gives the ratios
-            grad, prior_grad = self._backward(padded, patterns, jacobians, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
+            grad, prior_grad = self._backward(padded, jacobians, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
             marginals = lam * prior_grad
         else:
-            (grad,) = self._backward(padded, patterns, jacobians, posterior[None])
+            (grad,) = self._backward(padded, jacobians, posterior[None])
             marginals = lam * grad
         marginals = marginals / marginals.sum(dim=2, keepdim=True)  # exact up to rounding
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
-    def _backward(self, padded: Tensor, patterns: list[_Patterns], jacobians: list[Tensor], weights: Tensor) -> Tensor:
+    def _backward(self, padded: Tensor, jacobians: list[Tensor], weights: Tensor) -> Tensor:
         """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
-        sum over occurrences of (its component's weight) x (its pattern's gradient), scattered
-        to its places: dlogS/dlam when the weights are the posterior."""
+        sum over occurrences of (its component's weight) x (its gradient [B, n, |T|, C]),
+        scattered to its places: dlogS/dlam when the weights are the posterior."""
         grad = torch.zeros((weights.shape[0], *padded.shape), dtype=padded.dtype, device=padded.device)
-        for g, pat, jacobian in zip(self._groups, patterns, jacobians):
-            contrib = weights[:, :, g.slot][..., None, None] * jacobian[pat.inverse]  # [W, B, n, |T|, C]
-            grad.index_add_(2, g.index.flatten(), contrib.flatten(2, 3))
+        for g, jacobian in zip(self._groups, jacobians):
+            contrib = weights[:, :, g.slot][..., None, None] * jacobian  # [W, B, n, |T|, C]
+            add_at(grad, 2, g.index.flatten(), contrib.flatten(2, 3))
         return grad[:, :, : self.num_places]
 
     def mpe(self, lam: Tensor) -> InstanceMPE:
         """Max-product over partitions, then each occurrence of the best one decoded by its
         template SPN's MPE (observed places keep their state)."""
         padded = self._padded(lam)
-        return self._mpe(lam, padded, self._patterns(padded))
+        return self._mpe(lam, padded, self._answers(lam, padded, None))
 
-    @torch.inference_mode()
-    def _mpe(self, lam: Tensor, padded: Tensor, patterns: list[_Patterns]) -> InstanceMPE:
+    @torch.no_grad()
+    def _mpe(self, lam: Tensor, padded: Tensor, answers: list[TemplateAnswers]) -> InstanceMPE:
         batch = lam.shape[0]
-        values, decoded = [], []
-        for g, pat in zip(self._groups, patterns):
-            log_value, assignment = g.mpe(pat.evidence)
-            values.append(log_value[pat.inverse])
-            decoded.append(assignment[pat.inverse])  # [B, n, |T|]
-        per_region = self._totals(values, batch, lam).view(batch, self.num_regions, self.num_partitions)
+        per_region = self._totals([a.mpe_value for a in answers], batch, lam).view(batch, self.num_regions, self.num_partitions)
         best_value, best = per_region.max(dim=2)  # [B, R]
         assignment = torch.zeros(batch, padded.shape[1], dtype=torch.long, device=lam.device)
-        for g, states in zip(self._groups, decoded):
+        for g, a in zip(self._groups, answers):
             rows, occ = torch.nonzero(g.partition[None, :] == best[:, g.region], as_tuple=True)
-            assignment[rows[:, None], g.index[occ]] = states[rows, occ]
+            assignment[rows[:, None], g.index[occ]] = a.mpe_state[rows, occ]
         log_value = (best_value - math.log(self.num_partitions)).sum(dim=1)
         return InstanceMPE(assignment[:, : self.num_places], log_value, best)
+
+
+@dataclass(frozen=True)
+class _Memory:
+    """The last one-row answer: its evidence [N, C] (NaN rows: places it did not have), per
+    group the occurrences' answers and whether each is ``known`` [n] (False: new)."""
+
+    lam: Tensor
+    answers: tuple[TemplateAnswers, ...]
+    known: tuple[Tensor, ...]
+
+
+def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, mpe: bool = True) -> TemplateAnswers:
+    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g``: each distinct
+    evidence pattern (:func:`_dedupe`) goes through the template SPN once, unless the
+    group's memo already knows it (with ``mpe``, the answer path)."""
+    pat = _dedupe(padded, codes, index)
+    memo = g.memo if mpe and g.categorical is None else None
+    if memo is None:
+        return _pattern_answers(g, pat.evidence, mpe).take(pat.inverse)
+    keys = memo.codes(pat.evidence)
+    found, position = memo.lookup(keys)
+    if bool(found.all()):
+        return memo.answers.take(position).take(pat.inverse)
+    missing = ~found
+    computed = _pattern_answers(g, pat.evidence[missing], mpe)
+    unique = computed
+    if bool(found.any()):
+        unique = TemplateAnswers(*(torch.empty((found.shape[0], *f.shape[1:]), dtype=f.dtype) for f in computed.fields()))
+        for mine, known, new in zip(unique.fields(), memo.answers.take(position[found]).fields(), computed.fields()):
+            mine[found], mine[missing] = known, new
+    memo.add(keys[missing], computed)
+    return unique.take(pat.inverse)
+
+
+def _pattern_answers(g: _Group, evidence: Tensor, mpe: bool) -> TemplateAnswers:
+    """The template SPN's answers on distinct patterns ``evidence`` [U, |T|, C]."""
+    value, jacobian = g.values(evidence, jacobian=True)
+    if not mpe:
+        return TemplateAnswers(value, jacobian)
+    with torch.no_grad():
+        log_value, state = g.mpe(evidence)
+    return TemplateAnswers(value, jacobian, log_value, state)
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,7 @@ from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
 from topo_spn.models.template_factor import TemplateFactor
+from topo_spn.spn.scatter import add_at
 
 UNDAMPED_UPDATES = 8  # damping starts after this many updates without convergence
 LOG_FLOOR = -30.0  # messages never rule a class out entirely (float32 SPN passes underflow)
@@ -248,10 +249,10 @@ class MapBP:
         for f in self._factors:
             mu = torch.zeros(*f.index.shape, memory.lam.shape[1], dtype=self.log_unary.dtype)
             done = torch.zeros(f.index.shape[0], dtype=torch.bool)
-            if f.group in old:
+            if f.group in old:  # rows of new occurrences copy row 0 but are not known
                 rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
-                has = rows >= 0
-                mu[has], done[has] = old[f.group][0][rows[has]], old[f.group][1][rows[has]]
+                mu = old[f.group][0].index_select(0, rows.clamp_min(0))
+                done = old[f.group][1][rows.clamp_min(0)] & (rows >= 0)
             log_mu.append(mu)
             known.append(done)
         lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
@@ -285,7 +286,9 @@ class MapBP:
         batch, n, c = lam.shape
         with torch.no_grad():
             log_lam = lam.to(self.log_unary.dtype).log()
-        log_prior = torch.cat([log_lam + self.log_unary, torch.zeros(batch, 1, c, dtype=log_lam.dtype)], dim=1)
+        pad = torch.zeros(batch, 1, c, dtype=log_lam.dtype)
+        log_lam = torch.cat([log_lam, pad], dim=1)  # [B, N + 1, C]; row N: PAD
+        log_unary = torch.cat([self.log_unary.expand(batch, -1, -1), pad], dim=1)
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
         fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
         fixed[n] = True  # PAD slots
@@ -309,7 +312,7 @@ class MapBP:
         free = ~fixed
         reused = [(free[f.index] & f.filled).sum(dim=1) >= 2 for f in factors]
         iterations, damping = 0, 0.0
-        total = _total(log_prior, factors, exponents, log_mu)
+        total = _total(log_unary, factors, exponents, log_mu)  # the places' incoming log messages and unaries
         while iterations < limit:
             change = total if in_turn else torch.zeros_like(total)  # what the next template reads
             moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
@@ -318,14 +321,14 @@ class MapBP:
                     continue
                 part = f.subset(active[i])
                 old = log_mu[i][:, active[i]]
-                new = part.messages(total[:, part.index] - exponents[i][:, active[i]] * old)
+                new = part.messages(total[:, part.index] + log_lam[:, part.index] - exponents[i][:, active[i]] * old)
                 if damping:
                     new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
                 step = new - old
                 changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
                 log_mu[i][:, active[i]] = new
-                change.index_add_(1, part.index.flatten(), (exponents[i][:, active[i]] * step).flatten(1, 2))
+                add_at(change, 1, part.index.flatten(), (exponents[i][:, active[i]] * step).flatten(1, 2))
                 moved[part.index[changed].flatten()] = True
             if not in_turn:
                 total += change
@@ -339,9 +342,9 @@ class MapBP:
                 damping = s.damping
         if batch == 1 and skip_clamped:
             self._remember(lam[0], keeps, log_mu)
-        incoming = _total(torch.zeros_like(log_prior), factors, exponents, log_mu)[:, :n] + self.log_unary
+        incoming = total[:, :n]
         log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
-        marginals = torch.softmax(log_lam + incoming, dim=2)
+        marginals = torch.softmax(log_lam[:, :n] + incoming, dim=2)
         return MapBeliefs(marginals, log_cavity, iterations)
 
     def _remember(self, lam: Tensor, keeps: list[Tensor], log_mu: list[Tensor]) -> None:
@@ -356,11 +359,11 @@ class MapBP:
         self._memory = _Memory(lam.clone(), tuple(full_mu), tuple(known))
 
 
-def _total(log_prior: Tensor, factors: list[_Factors], exponents: list[Tensor], log_mu: list[Tensor]) -> Tensor:
-    """[B, N + 1, C] log prior plus every incoming log message times its exponent (row N: PAD)."""
-    total = log_prior.clone()
+def _total(base: Tensor, factors: list[_Factors], exponents: list[Tensor], log_mu: list[Tensor]) -> Tensor:
+    """[B, N + 1, C] ``base`` plus every incoming log message times its exponent (row N: PAD)."""
+    total = base.clone()
     for f, alpha, mu in zip(factors, exponents, log_mu):
-        total.index_add_(1, f.index.flatten(), (alpha * mu).flatten(1, 2))
+        add_at(total, 1, f.index.flatten(), (alpha * mu).flatten(1, 2))
     return total
 
 
@@ -378,27 +381,29 @@ def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, stre
     templates, less often than corridor edges). Weighting each occurrence by how often its
     edges are covered counts every covered edge about once over the whole product, as the
     pairwise MRF counts each of its edges once, instead of favouring the often-covered ones.
+
+    An edge is inside an occurrence of partition k when both its ends belong to the same
+    one: with each partition's owner of every place, that is K comparisons per edge (no
+    search over the occurrences' place pairs).
     """
-    n = partitions.num_places
-    if edges.size == 0:  # templates are connected: no edges, no multi-place occurrences
-        return [np.zeros(len(occ)) for occ in partitions.occurrences]
-    edge_keys = np.unique(np.minimum(edges[:, 0], edges[:, 1]) * (n + 1) + np.maximum(edges[:, 0], edges[:, 1]))
-    inside = []  # per group: (occurrence index [m], edge index [m]) of the edges inside occurrences
+    n, k = partitions.num_places, partitions.num_partitions
+    sizes = [len(occ) for occ in partitions.occurrences]
+    if edges.size == 0 or n == 0:  # templates are connected: no edges, no multi-place occurrences
+        return [np.zeros(size) for size in sizes]
+    low, high = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+    keys = np.unique((low * (n + 1) + high)[low != high])
+    edges = np.stack([keys // (n + 1), keys % (n + 1)], axis=1)
+    owner = np.empty((k, n + 1), dtype=np.int64)  # global occurrence index of each (partition, place); column n: PAD
+    offset = 0
     for occ in partitions.occurrences:
-        size = occ.places.shape[1]
-        a, b = np.triu_indices(size, k=1)
-        u, v = occ.places[:, a], occ.places[:, b]
-        keys = np.minimum(u, v) * (n + 1) + np.maximum(u, v)
-        pos = np.minimum(np.searchsorted(edge_keys, keys), edge_keys.size - 1)
-        hit = (u >= 0) & (v >= 0) & (edge_keys[pos] == keys)
-        rows = np.broadcast_to(np.arange(len(occ))[:, None], keys.shape)
-        inside.append((rows[hit], pos[hit]))
-    coverage = np.zeros(edge_keys.size)
-    for _, edge in inside:
-        coverage += np.bincount(edge, minlength=edge_keys.size)
-    exponents = []
-    for occ, (rows, edge) in zip(partitions.occurrences, inside):
-        total = np.bincount(rows, weights=1.0 / coverage[edge], minlength=len(occ))
-        count = np.bincount(rows, minlength=len(occ))
-        exponents.append(strength * total / np.maximum(count, 1))
-    return exponents
+        slots = np.where(occ.places >= 0, occ.places, n)
+        owner[occ.partition[:, None], slots] = offset + np.arange(len(occ))[:, None]
+        offset += len(occ)
+    ends = owner[:, edges[:, 0]]  # [K, E]
+    part, edge = np.nonzero(ends == owner[:, edges[:, 1]])  # edge inside an occurrence of partition part
+    holder = ends[part, edge]
+    coverage = np.bincount(edge, minlength=edges.shape[0])
+    total = np.bincount(holder, weights=1.0 / coverage[edge], minlength=offset)
+    count = np.bincount(holder, minlength=offset)
+    mean = strength * total / np.maximum(count, 1)
+    return list(np.split(mean, np.cumsum(sizes)[:-1]))

@@ -12,7 +12,8 @@ how well partition k tiles one component would decide how another is read. Parti
 structure, so they are cached by structure: a map whose categories or evidence change
 re-uses them, and only the SPN passes run. A map whose structure changed a little (the
 usual update while a robot explores: a few places added) is partitioned incrementally from
-the latest cached structure, and its map-wide BP starts from that structure's messages
+the latest cached structure; its instance SPN re-uses that structure's answers for the
+occurrences it kept and its map-wide BP starts from that structure's messages
 (docs/design.md, "Growing maps").
 """
 
@@ -42,6 +43,7 @@ from topo_spn.models.map_evidence import (
     observed_categories,
 )
 from topo_spn.models.novelty import NoveltyCalibration
+from topo_spn.models.pattern_memo import PatternMemo
 from topo_spn.models.template_config import Beliefs, TemplateConfig
 from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.models.template_data import WeightedRows, occurrence_rows, place_graph
@@ -118,6 +120,7 @@ class TemplateModel:
     history: dict[str, list[float]] = field(default_factory=dict)
     _weights: dict[str, LogWeights] = field(default_factory=dict, init=False, repr=False)
     _factors: dict[str, TemplateFactor] = field(default_factory=dict, init=False, repr=False)
+    _memos: dict[str, PatternMemo] = field(default_factory=dict, init=False, repr=False)
     _cache: OrderedDict = field(default_factory=OrderedDict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -126,6 +129,7 @@ class TemplateModel:
             spn.eval()
         self._weights = {name: spn.frozen_log_weights() for name, spn in self.spns.items()}
         self._factors = {name: TemplateFactor.of(spn, self._weights[name]) for name, spn in self.spns.items()}
+        self._memos = {name: PatternMemo(spn.num_states) for name, spn in self.spns.items()}
         missing = [t for t in self.config.templates if t not in self.spns]
         if missing:
             raise TemplateModelError(f"no SPN for template(s) {missing}")
@@ -247,7 +251,9 @@ class TemplateModel:
             parts = partition_graph(graph, templates, k, np.random.default_rng(seed), attempts)
         else:
             parts = update.partitions
-        instance = InstanceSPN(parts, self.spns, self._weights, regions=graph.components())
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=graph.components(), memos=self._memos)
+        if update is not None:
+            instance.inherit(previous.instance, update.kept, new_of_old)
         if update is None:
             structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), 0, _density(parts))
         else:
@@ -329,10 +335,10 @@ class TemplateModel:
         if beliefs is None:
             beliefs = "partitions" if mixing is not None else self.config.beliefs
         if beliefs == "partitions":
-            query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing)
+            query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing, warm=True)
             marginals = query.marginals
         else:  # log S and the leave-one-out ratios do not depend on the mixing; "posterior" is one backward pass
-            query, mpe = structure.instance.answer(lam_t, "posterior")
+            query, mpe = structure.instance.answer(lam_t, "posterior", warm=True)
             marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
         log_likelihood = float(query.log_likelihood[0])
         count = int(informed.sum())

@@ -43,36 +43,37 @@ def map_markers(
 ) -> MarkerArray:
     """Markers of ``topo_map``; places coloured by ``categories`` (default: the observed ones),
     with opacity ``confidence`` (default opaque)."""
-    places = list(topo_map.places.values())
-    shown = [p.category for p in places] if categories is None else list(categories)
-    alpha = [1.0] * len(places) if confidence is None else [max(0.2, float(c)) for c in confidence]
+    arrays = topo_map.arrays()  # not the map's dicts: a map read from a message has none yet
+    names = topo_map.categories
+    shown = [None if i < 0 else names[i] for i in arrays.category_index.tolist()] if categories is None else list(categories)
+    alpha = [1.0] * arrays.num_places if confidence is None else [max(0.2, float(c)) for c in confidence]
+    xy = arrays.positions.tolist()
     clear = Marker(action=Marker.DELETEALL)
     clear.header.stamp, clear.header.frame_id = stamp, frame_id
     result = [clear]
     for ns, placeholder, size in (("places", False, PLACE_DIAMETER_M), ("placeholders", True, PLACEHOLDER_DIAMETER_M)):
         marker = _marker(ns, Marker.SPHERE_LIST, stamp, frame_id)
         marker.scale.x = marker.scale.y = marker.scale.z = size
-        for place, category, a in zip(places, shown, alpha):
-            if place.placeholder == placeholder:
-                marker.points.append(Point(x=place.x, y=place.y, z=0.1))
+        for (x, y), flag, category, a in zip(xy, arrays.placeholder.tolist(), shown, alpha):
+            if flag == placeholder:
+                marker.points.append(Point(x=x, y=y, z=0.1))
                 marker.colors.append(_rgba(category_color(category), a))
         if marker.points:
             result.append(marker)
     edges = _marker("edges", Marker.LINE_LIST, stamp, frame_id)
     edges.scale.x = EDGE_WIDTH_M
     edges.color = ColorRGBA(r=0.3, g=0.3, b=0.3, a=0.8)
-    for a, b, _ in topo_map.edges():
-        pa, pb = topo_map.places[a], topo_map.places[b]
-        edges.points += [Point(x=pa.x, y=pa.y, z=0.05), Point(x=pb.x, y=pb.y, z=0.05)]
+    for a, b in arrays.edges.tolist():
+        edges.points += [Point(x=xy[a][0], y=xy[a][1], z=0.05), Point(x=xy[b][0], y=xy[b][1], z=0.05)]
     if edges.points:
         result.append(edges)
     if labels:
-        for index, (place, category) in enumerate(zip(places, shown)):
+        for index, (place_id, (x, y), category) in enumerate(zip(arrays.ids.tolist(), xy, shown)):
             text = _marker("labels", Marker.TEXT_VIEW_FACING, stamp, frame_id)
             text.id = index
-            text.pose.position = Point(x=place.x, y=place.y, z=0.4)
+            text.pose.position = Point(x=x, y=y, z=0.4)
             text.scale.z = 0.25
             text.color = ColorRGBA(r=0.0, g=0.0, b=0.0, a=1.0)
-            text.text = f"{place.id}:{category or '?'}"
+            text.text = f"{place_id}:{category or '?'}"
             result.append(text)
     return MarkerArray(markers=result)
