@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,6 +38,7 @@ from topo_spn.models.instance_spn import InstanceSPN, Mixing
 from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import (
     category_permutation,
+    hardened,
     informed_places,
     map_evidence,
     observed_categories,
@@ -86,7 +87,8 @@ class TemplateInference:
             over places and the SPN's hidden variables, partition included; observed places
             keep their category). Not necessarily the argmax of the marginals.
         log_likelihood: ``log S(e)``, nats (0 for a map without evidence).
-        per_place_log_likelihood: ``log S(e) / n`` over the n places with evidence (NaN if none).
+        per_place_log_likelihood: ``log S / n`` over the n places with evidence (NaN if none),
+            soft rows read as their MPE category: the novelty score's measure.
         novelty: calibrated score in [0, 1], see :mod:`topo_spn.models.novelty` (NaN if no evidence).
         place_novelty: [N] ``-log P(observed category | rest of the map)``, nats; NaN for
             places without an observed category.
@@ -287,15 +289,17 @@ class TemplateModel:
         self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = DEFAULT_SEED
     ) -> float:
         """Per-place ``log S(e)`` of the map's own evidence (observed categories of visited
-        places and soft evidence; placeholders marginalised), over the places with
-        evidence: the novelty score's raw measure, computed exactly as :meth:`infer` does,
-        so that calibration and scoring compare like with like."""
+        places; soft evidence replaced by its MPE category, see
+        :func:`~topo_spn.models.map_evidence.hardened`; placeholders marginalised), over the
+        places with evidence: the novelty score's raw measure, computed exactly as
+        :meth:`infer` does, so that calibration and scoring compare like with like."""
         lam = self.evidence(topo_map)
         informed = int(informed_places(lam).sum())
         if informed == 0:
             return float("nan")
-        value = self.instance(topo_map, partitions, seed).log_likelihood(torch.from_numpy(lam).to(torch.float32)[None])
-        return float(value[0]) / informed
+        instance = self.instance(topo_map, partitions, seed)
+        lam_t = torch.from_numpy(lam).to(torch.float32)[None]
+        return _novelty_log_likelihood(instance, lam, lambda: instance.mpe(lam_t).assignment[0].numpy(), None) / informed
 
     # ------------------------------------------------------------------ inference
     def infer(
@@ -342,13 +346,14 @@ class TemplateModel:
             marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
         log_likelihood = float(query.log_likelihood[0])
         count = int(informed.sum())
-        per_place = log_likelihood / count if count else math.nan
+        assignment = mpe.assignment[0].numpy()
+        per_place = _novelty_log_likelihood(structure.instance, lam, lambda: assignment, log_likelihood) / count if count else math.nan
         place_novelty = np.where(observed >= 0, query.log_loo_ratio[0].double().numpy(), np.nan)
         return TemplateInference(
             place_ids=ids,
             categories=self.categories,
             marginals=marginals[0].double().numpy(),
-            mpe=mpe.assignment[0].numpy(),
+            mpe=assignment,
             log_likelihood=log_likelihood,
             per_place_log_likelihood=per_place,
             novelty=self.calibration.score(per_place),
@@ -399,6 +404,19 @@ class _Structure:
                 self._map_bp.inherit(self.origin[0]._map_bp, self.origin[1], self.origin[2])
             self.origin = None
         return self._map_bp
+
+
+def _novelty_log_likelihood(
+    instance: InstanceSPN, lam: np.ndarray, assignment: Callable[[], np.ndarray], log_s: float | None
+) -> float:
+    """``log S`` of ``lam`` with soft rows replaced by their category in ``assignment`` (the
+    novelty score's raw measure, see :func:`~topo_spn.models.map_evidence.hardened`;
+    ``assignment`` gives the MPE categories when needed);
+    ``log_s``: ``log S(lam)`` when already known, returned as is for evidence without soft rows."""
+    hard = hardened(lam, assignment)
+    if hard is None:
+        return log_s if log_s is not None else float(instance.log_likelihood(torch.from_numpy(lam).to(torch.float32)[None])[0])
+    return float(instance.log_likelihood(torch.from_numpy(hard).to(torch.float32)[None])[0])
 
 
 def _density(partitions: PartitionSet) -> float:
