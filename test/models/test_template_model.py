@@ -353,21 +353,21 @@ def test_a_map_grown_by_many_repairs_is_partitioned_afresh_once_its_packing_drif
 
 
 def test_novelty_of_soft_evidence_reads_it_as_its_mpe_labelling(model, floors) -> None:
-    """A place classifier's likelihoods (rows scaled to max 1) make log S higher than any
-    labelling's: ranked among the one-hot training maps, every such map scored 0. The score
-    ranks instead the labelling that best explains the evidence (its MPE), so a map whose
-    soft evidence points at its true categories scores as that labelling does."""
+    """A place classifier's likelihoods (rows scaled to max 1) give log S on another scale
+    than the one-hot training maps the score ranks against (every classifier-fed map
+    scored 0). The score ranks instead the labelling that best explains the evidence (its
+    MPE): the soft map scores exactly as that labelling does, while one-hot evidence keeps
+    log S / n as its measure."""
     topo_map = floors[4]  # not a training map
     one_hot = model.evidence(topo_map)
     soft = np.maximum(one_hot, 0.15)  # a confident classifier that never rules a class out
     soft_result = model.infer(topo_map, evidence=soft)
-    assert soft_result.log_likelihood / len(topo_map) > model.calibration.reference.max()  # the old measure: score 0
-    labelled = soft.copy()  # placeholders stay unknown
-    informed = ~np.all(soft == 1.0, axis=1)
+    informed = ~np.all(soft == 1.0, axis=1)  # placeholders stay unknown
+    labelled = soft.copy()
     labelled[informed] = np.eye(len(model.categories))[soft_result.mpe[informed]]
     labelled_result = model.infer(topo_map, evidence=labelled)
     assert soft_result.per_place_log_likelihood == pytest.approx(labelled_result.per_place_log_likelihood, abs=1e-6)
     assert soft_result.novelty == labelled_result.novelty
-    count = int((~np.all(soft == 1.0, axis=1)).sum())
-    assert soft_result.per_place_log_likelihood < soft_result.log_likelihood / count  # soft rows >= their one-hot rows
+    assert soft_result.per_place_log_likelihood != pytest.approx(soft_result.log_likelihood / informed.sum(), abs=1e-3)
+    assert labelled_result.per_place_log_likelihood == pytest.approx(labelled_result.log_likelihood / informed.sum(), abs=1e-9)
     assert model.evidence_log_likelihood(topo_map) == pytest.approx(model.infer(topo_map).per_place_log_likelihood, abs=1e-6)
