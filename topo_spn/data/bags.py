@@ -17,6 +17,7 @@ half-written bag under the target name.
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -27,6 +28,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 
 from topo_spn.data import mcap_integrity
+from topo_spn.data.atomic_dir import recover_interrupted, replace_directory
 from topo_spn.data import msg_types as mt
 from topo_spn.data.sequence import Sequence
 
@@ -108,21 +110,22 @@ def write_sequence_bag(seq: Sequence, path: Path | str, storage: str = "mcap", o
 
 class StagedBag:
     """A bag directory built at :attr:`target`, in a staging folder beside ``path``, and
-    moved to ``path`` by :meth:`commit` (replacing a bag already there): a crash or an
-    error never leaves a half-written bag under the final name."""
+    moved to ``path`` by :meth:`commit`, replacing a bag already there in one step
+    (:mod:`topo_spn.data.atomic_dir`): a crash or an error never leaves a half-written bag
+    under the final name, nor the name without a bag. What killed writers left (staging
+    folders ``.NAME.PID.XXXX.tmp``) is cleaned up, or put back, when the next one starts."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._staging = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent))
+        recover_interrupted(self.path)
+        self._staging = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.{os.getpid()}.", suffix=".tmp", dir=self.path.parent))
         self.target = self._staging / self.path.name
 
     def commit(self) -> None:
         for storage_file in self.target.glob("*.mcap"):
             mcap_integrity.seal(storage_file)  # CRCs, so that a damaged copy is found when read
-        if self.path.exists():
-            self.path.rename(self._staging / "replaced")  # removed with the staging folder
-        self.target.rename(self.path)
+        replace_directory(self.target, self.path, self._staging)  # the old bag ends in staging
         self.discard()
 
     def discard(self) -> None:

@@ -20,6 +20,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 import struct
 import tempfile
 from collections.abc import Mapping
@@ -118,12 +119,23 @@ def write_archive(path: str | os.PathLike[str], archive: Archive) -> None:
         raise
 
 
-def remove_stale_temporaries(target: Path) -> None:
-    """Delete temporary files that an earlier write of ``target`` left behind when it was
-    killed (``.NAME.PID.XXXX.tmp`` whose process no longer runs); a live writer's stay."""
+def stale_temporaries(target: Path) -> list[Path]:
+    """The temporaries (files or staging folders ``.NAME.PID.XXXX.tmp``) that earlier writes
+    of ``target`` left behind when they were killed: their process no longer runs."""
+    stale = []
     for temp in target.parent.glob(f".{target.name}.*.tmp"):
         pid = temp.name[len(target.name) + 2 :].split(".", 1)[0]
         if pid.isdigit() and not _process_alive(int(pid)):
+            stale.append(temp)
+    return stale
+
+
+def remove_stale_temporaries(target: Path) -> None:
+    """Delete the :func:`stale_temporaries` of ``target``; a live writer's stay."""
+    for temp in stale_temporaries(target):
+        if temp.is_dir():
+            shutil.rmtree(temp, ignore_errors=True)
+        else:
             temp.unlink(missing_ok=True)
 
 
