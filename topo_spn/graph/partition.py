@@ -93,20 +93,26 @@ class PartitionSet:
 
 # ---------------------------------------------------------------------- Algorithm 1
 def greedy_cover(
-    graph: PlaceGraph, template: Template, available: np.ndarray, rng: np.random.Generator
+    graph: PlaceGraph,
+    template: Template,
+    available: np.ndarray,
+    rng: np.random.Generator,
+    candidates: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 1 for one template on all partitions at once.
 
     ``available`` [K, N] is updated in place (used places become False). Returns
-    (partition [n], places [n, size]) of the accepted occurrences.
+    (partition [n], places [n, size]) of the accepted occurrences. ``candidates``
+    (partition, place) lists every available pair when the caller knows them (a map's next
+    revision frees few: :mod:`topo_spn.graph.partition_update`); default: found in ``available``.
     """
+    part, pivot = np.nonzero(available) if candidates is None else _still_available(available, *candidates)
     if isinstance(template, LinkedPair):
-        return _cover_hierarchy(graph, template, available, rng)
+        return _cover_hierarchy(graph, template, available, rng, (part, pivot))
     num_parts, n = available.shape
     flat_available = available.reshape(-1)
-    free = _free_degree(graph, available)
+    free = _free_degree(graph, available, part, pivot)
     found_parts, found_places = [], []
-    part, pivot = np.nonzero(available)
     while part.size:
         places, ok = template.match_graph(graph, part, pivot, available, rng)
         part, places = part[ok], places[ok]
@@ -119,9 +125,7 @@ def greedy_cover(
         slots = np.where(used, part[:, None] * n + places, num_parts * n)  # PAD -> a dummy slot
         critical = (free[slots] <= 1) & used
         priority = rng.random(part.size) + critical.sum(axis=1)
-        best = np.full(num_parts * n + 1, -1.0)
-        np.maximum.at(best, slots.ravel(), np.repeat(priority, places.shape[1]))
-        wins = np.all((best[slots] == priority[:, None]) | ~used, axis=1)
+        wins = np.all((_best_priority(slots, priority, num_parts * n + 1) == priority[:, None]) | ~used, axis=1)
         taken = slots[wins][used[wins]]
         flat_available[taken] = False
         free -= _neighbour_counts(graph, taken, num_parts * n + 1)
@@ -132,13 +136,32 @@ def greedy_cover(
     return _concat(found_parts, found_places, template.size)
 
 
-def _free_degree(graph: PlaceGraph, available: np.ndarray) -> np.ndarray:
-    """[K * N + 1] free neighbours of each free (partition, place), flat (0 elsewhere; the
-    last entry is a dummy). Counted at the free places only: a map's next revision leaves
-    few of them (:mod:`topo_spn.graph.partition_update`), a fresh partitioning all."""
+def _still_available(available: np.ndarray, part: np.ndarray, place: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    keep = available[part, place]
+    return part[keep], place[keep]
+
+
+def _best_priority(slots: np.ndarray, priority: np.ndarray, size: int) -> np.ndarray:
+    """[n, size] the highest priority proposed for each proposal's slots (flat indices below
+    ``size``): over a dense table of every slot when the proposals are many, over the
+    distinct slots when they are few (a revision's repair: no pass over K x N)."""
+    repeated = np.repeat(priority, slots.shape[1])
+    if slots.size * 8 >= size:
+        best = np.full(size, -1.0)
+        np.maximum.at(best, slots.ravel(), repeated)
+        return best[slots]
+    distinct, inverse = np.unique(slots, return_inverse=True)
+    best = np.full(distinct.size, -1.0)
+    np.maximum.at(best, inverse.ravel(), repeated)
+    return best[inverse.reshape(slots.shape)]
+
+
+def _free_degree(graph: PlaceGraph, available: np.ndarray, part: np.ndarray, place: np.ndarray) -> np.ndarray:
+    """[K * N + 1] free neighbours of each free (partition, place) — the pairs ``part``,
+    ``place`` — flat (0 elsewhere; the last entry is a dummy). Counted at the free places
+    only: a map's next revision leaves few of them, a fresh partitioning all."""
     num_parts, n = available.shape
     free = np.zeros(num_parts * n + 1, dtype=np.int64)
-    part, place = np.nonzero(available)
     for column in graph.neighbors[place].T:  # D passes: no [free places, D] temporary
         valid = column >= 0
         free[part * n + place] += valid & available[part, np.maximum(column, 0)]
@@ -155,7 +178,11 @@ def _neighbour_counts(graph: PlaceGraph, taken: np.ndarray, size: int) -> np.nda
 
 
 def _cover_hierarchy(
-    graph: PlaceGraph, template: LinkedPair, available: np.ndarray, rng: np.random.Generator
+    graph: PlaceGraph,
+    template: LinkedPair,
+    available: np.ndarray,
+    rng: np.random.Generator,
+    candidates: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
     """Two levels: inner occurrences (e.g. paths) on the map, then pairs of linked ones on
     the graph of inner occurrences (recursively, for nested hierarchies).
@@ -165,7 +192,7 @@ def _cover_hierarchy(
     places back, for the smaller templates that follow to cover.
     """
     num_parts, n = available.shape
-    inner_part, inner_places = greedy_cover(graph, template.inner, available, rng)
+    inner_part, inner_places = greedy_cover(graph, template.inner, available, rng, candidates)
     if inner_part.size == 0:
         return _concat([], [], template.size)
     num_paths = inner_part.size

@@ -97,7 +97,8 @@ def update_partitions(
         available[rows[filled], places[keep][filled]] = False
         kept_groups.append((np.nonzero(keep)[0], occ.partition[keep], places[keep]))
     repartitioned = int(available.sum())
-    found = [greedy_cover(graph, t, available, rng) for t in templates]
+    freed = np.nonzero(available)  # the one pass over K x N: every template then works on these
+    found = [greedy_cover(graph, t, available, rng, freed) for t in templates]
     occurrences, kept = [], []
     for template, (old_index, part, places), (new_part, new_places) in zip(templates, kept_groups, found):
         occurrences.append(Occurrences(template, np.concatenate([part, new_part]), np.concatenate([places, new_places])))
