@@ -17,11 +17,12 @@ repeats:
   structure (cold: partitions not cached) and with the same map again (warm: partitions
   cached and BP starting where it stopped, so it has nothing to update).
 
-A second table times the path a robot's node takes: the map grows by 1-3 places per
-update (``topo_spn.data.growing``, breadth-first from a random place) and every revision
-is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
+Two more tables (``--growing-only``: only these) time the path a robot's node takes: the
+map grows by 1-3 places per update (``topo_spn.data.growing``, breadth-first from a random
+place) and every revision is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
 BP started from its messages; medians over 30 updates near each size, split by how many
-places the update added, beside the incremental partitioning alone.
+places the update added, beside the incremental partitioning alone; once with observed
+categories, once with every visited place's evidence soft (a place classifier's).
 
 Evidence is realistic: every place's true category observed except a random 20 % (as a
 robot's map with unvisited placeholders). Prints one table; GraphSPN (the thesis'
@@ -102,8 +103,31 @@ def stable_evidence(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarra
     return lam
 
 
+def stable_soft_evidence(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarray:
+    """As :func:`stable_evidence`, but every visited place's row soft, as a place
+    classifier's likelihoods are (scaled to max 1, the true category highest, the others
+    between 0.05 and 0.5, fixed per place id): no evidence pattern repeats."""
+    lam = stable_evidence(topo_map, categories)
+    ids = topo_map.arrays().ids[:, None]
+    noise = ((ids * 2654435761 + np.arange(len(categories))[None] * 40503) % 2**32) / 2**32
+    visited = ~np.all(lam == 1.0, axis=1)
+    lam[visited] = np.maximum(lam[visited], 0.05 + 0.45 * noise[visited])
+    return lam
+
+
 def growing_table(model: TemplateModel, maps: list[tuple[str, TopoMap]], updates: int = 30) -> None:
-    print(f"\ngrowing map, K = {model.config.partitions}: infer per update (1-3 places added), median ms")
+    for label, evidence in (("observed categories", stable_evidence), ("classifier-like soft evidence", stable_soft_evidence)):
+        _growing_rows(model, maps, updates, label, evidence)
+
+
+def _growing_rows(
+    model: TemplateModel,
+    maps: list[tuple[str, TopoMap]],
+    updates: int,
+    label: str,
+    evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray],
+) -> None:
+    print(f"\ngrowing map, K = {model.config.partitions}, {label}: infer per update (1-3 places added), median ms")
     print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'partitions':>11s}")
     for name, topo_map in maps:
         revisions = list(growing_revisions(topo_map, np.random.default_rng(3), first=len(topo_map) - 2 * updates))
@@ -113,7 +137,7 @@ def growing_table(model: TemplateModel, maps: list[tuple[str, TopoMap]], updates
         templates = template_list(model.config.templates)
         parts = None
         for i, revision in enumerate(revisions[: updates + 4]):
-            lam = stable_evidence(revision, model.categories)
+            lam = evidence(revision, model.categories)
             start = time.perf_counter()
             model.infer(revision, evidence=lam)
             elapsed = (time.perf_counter() - start) * 1e3
@@ -141,6 +165,7 @@ def main() -> int:
     parser.add_argument("--cold", type=Path, default=Path(os.environ.get("TOPO_SPN_COLD_DIR", "../shared/data/cold")))
     parser.add_argument("--model", type=Path, help="a trained template model (default: train one here)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--growing-only", action="store_true", help="only the growing-map tables")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
@@ -169,6 +194,9 @@ def main() -> int:
         f"{'map':30s} {'places':>7s} {'K':>4s} {'rebuild':>9s} {'marginals':>10s} {'beliefs cold':>13s} "
         f"{'beliefs warm':>13s} {'BP iter':>8s} {'infer cold':>11s} {'infer warm':>11s} {'us/place':>9s}"
     )
+    if args.growing_only:
+        growing_table(model, [(name, topo_map) for name, topo_map in maps if not name.startswith("COLD")])
+        return 0
     print(header)
     print("-" * len(header))
     for name, topo_map in maps:

@@ -190,6 +190,9 @@ class InstanceSPN:
         codes = _place_codes(padded)
         values = []
         for g in self._groups:
+            if g.memo is not None:  # discrete evidence (e.g. the novelty's MPE labelling) is mostly remembered
+                values.append(_evaluate(g, padded, codes, g.index).value)
+                continue
             pat = _dedupe(padded, codes, g.index)
             values.append(g.values(pat.evidence, jacobian=False)[0][pat.inverse])
         return self._totals(values, lam.shape[0], lam)
