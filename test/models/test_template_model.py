@@ -352,22 +352,22 @@ def test_a_map_grown_by_many_repairs_is_partitioned_afresh_once_its_packing_drif
     assert fresh_starts >= 2
 
 
-def test_novelty_of_soft_evidence_reads_it_as_its_mpe_labelling(model, floors) -> None:
-    """A place classifier's likelihoods (rows scaled to max 1) give log S on another scale
-    than the one-hot training maps the score ranks against (every classifier-fed map
-    scored 0). The score ranks instead the labelling that best explains the evidence (its
-    MPE): the soft map scores exactly as that labelling does, while one-hot evidence keeps
-    log S / n as its measure."""
-    topo_map = floors[4]  # not a training map
+def test_novelty_ranks_the_observed_categories_and_marginalises_soft_evidence(model, floors) -> None:
+    """The calibration ranks log S / n among maps with observed categories; soft rows (a
+    place classifier's likelihoods) put log S on another scale, where every map scored 0.
+    With soft rows the measure is log S of the observed places alone (soft ones
+    marginalised), and NaN when no place has an observed category."""
+    topo_map = floors[4]
     one_hot = model.evidence(topo_map)
-    soft = np.maximum(one_hot, 0.15)  # a confident classifier that never rules a class out
-    soft_result = model.infer(topo_map, evidence=soft)
-    informed = ~np.all(soft == 1.0, axis=1)  # placeholders stay unknown
-    labelled = soft.copy()
-    labelled[informed] = np.eye(len(model.categories))[soft_result.mpe[informed]]
-    labelled_result = model.infer(topo_map, evidence=labelled)
-    assert soft_result.per_place_log_likelihood == pytest.approx(labelled_result.per_place_log_likelihood, abs=1e-6)
-    assert soft_result.novelty == labelled_result.novelty
-    assert soft_result.per_place_log_likelihood != pytest.approx(soft_result.log_likelihood / informed.sum(), abs=1e-3)
-    assert labelled_result.per_place_log_likelihood == pytest.approx(labelled_result.log_likelihood / informed.sum(), abs=1e-9)
+    visited = np.nonzero(~np.all(one_hot == 1.0, axis=1))[0]
+    soft = np.maximum(one_hot, 0.15)
+    all_soft = model.infer(topo_map, evidence=soft)
+    assert math.isnan(all_soft.novelty) and math.isnan(all_soft.per_place_log_likelihood)
+    mixed = one_hot.copy()
+    mixed[visited[::2]] = soft[visited[::2]]  # every other visited place soft
+    marginalised = one_hot.copy()
+    marginalised[visited[::2]] = 1.0
+    mixed_result, marginalised_result = model.infer(topo_map, evidence=mixed), model.infer(topo_map, evidence=marginalised)
+    assert mixed_result.per_place_log_likelihood == pytest.approx(marginalised_result.per_place_log_likelihood, abs=1e-6)
+    assert mixed_result.novelty == marginalised_result.novelty == model.calibration.score(mixed_result.per_place_log_likelihood)
     assert model.evidence_log_likelihood(topo_map) == pytest.approx(model.infer(topo_map).per_place_log_likelihood, abs=1e-6)

@@ -54,11 +54,18 @@ class DemoReport:
             f"(majority class: {self.placeholder_majority_accuracy:.3f})",
             f"visited places: their own evidence alone {self.visited_evidence_accuracy:.3f}, with the map (MPE) "
             f"{self.visited_accuracy:.3f} on {self.scored_visited} places",
-            f"novelty of the real floor: {self.novelty_real:.3f}; with {SWAP[0]}<->{SWAP[1]} swapped: "
-            f"{self.novelty_swapped:.3f}   (0.5 typical, 1 unlike any training floor)",
+            self._novelty_line(),
             f"inference latency (map received -> beliefs received): median {self.latency_ms_median:.1f} ms, "
             f"max {self.latency_ms_max:.1f} ms",
         ]
+
+    def _novelty_line(self) -> str:
+        if math.isnan(self.novelty_real):  # classifier evidence is soft: no place has an observed category
+            return "novelty: not scored (no place has an observed category; soft evidence is not on the calibration's scale)"
+        return (
+            f"novelty of the real floor: {self.novelty_real:.3f}; with {SWAP[0]}<->{SWAP[1]} swapped: "
+            f"{self.novelty_swapped:.3f}   (0.5 typical, 1 unlike any training floor)"
+        )
 
 
 def ground_truth(topo_map: TopoMap, floor: Sequence, category_set: CategorySet) -> list[str | None]:

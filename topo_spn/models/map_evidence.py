@@ -11,8 +11,6 @@ One rule for every model (template SPN and baselines), so that they answer the s
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
@@ -64,25 +62,6 @@ def observed_categories(lam: np.ndarray) -> np.ndarray:
 def informed_places(lam: np.ndarray) -> np.ndarray:
     """[N] places whose row says anything (not constant): the ones a likelihood is about."""
     return ~np.all(lam == lam[..., :1], axis=-1)
-
-
-def hardened(lam: np.ndarray, assignment: Callable[[], np.ndarray]) -> np.ndarray | None:
-    """``lam`` [N, C] with every soft row (informed, not one-hot) replaced by the one-hot row
-    of its category in ``assignment()`` [N] (e.g. the MPE completion, asked for only when a
-    row is soft); None if no row is soft.
-
-    Why: the novelty score ranks ``log S / n`` among training maps, whose evidence is one-hot.
-    A soft row (a place classifier's likelihoods, scaled to max 1) is at least its argmax
-    one-hot row everywhere, so ``log S`` of soft evidence is higher than any labelling's and
-    every robot's map scored 0.000 ("more typical than all training maps"). The labelling
-    that best explains the evidence is on the training maps' scale.
-    """
-    soft = informed_places(lam) & (observed_categories(lam) < 0)
-    if not soft.any():
-        return None
-    result = lam.copy()
-    result[soft] = np.eye(lam.shape[1])[np.asarray(assignment())[soft]]
-    return result
 
 
 def labels(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarray:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,7 +38,6 @@ from topo_spn.models.instance_spn import InstanceSPN, Mixing
 from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import (
     category_permutation,
-    hardened,
     informed_places,
     map_evidence,
     observed_categories,
@@ -87,9 +86,18 @@ class TemplateInference:
             over places and the SPN's hidden variables, partition included; observed places
             keep their category). Not necessarily the argmax of the marginals.
         log_likelihood: ``log S(e)``, nats (0 for a map without evidence).
-        per_place_log_likelihood: ``log S / n`` over the n places with evidence (NaN if none),
-            soft rows read as their MPE category: the novelty score's measure.
-        novelty: calibrated score in [0, 1], see :mod:`topo_spn.models.novelty` (NaN if no evidence).
+        per_place_log_likelihood: the novelty's measure: ``log S(e) / n`` over the n places
+            with evidence; where some places have soft evidence (a place classifier's),
+            ``log S`` of the observed categories alone over their number, soft rows
+            marginalised (NaN if no place has an observed category). Why: the calibration
+            ranks it among maps with observed categories, and soft rows put ``log S`` on
+            another scale; ranked anyway, every classifier-fed map read 0.000. Neither a
+            single labelling (the MPE: the demo floor -0.61 nats per place against -0.78 to
+            -0.93 for its training floors) nor labellings drawn from ``P(x | evidence)``
+            (-0.70) are on the training maps' scale either; a calibration on maps with the
+            classifier's own evidence would be.
+        novelty: calibrated score in [0, 1] of ``per_place_log_likelihood``, see
+            :mod:`topo_spn.models.novelty` (NaN if no place has an observed category).
         place_novelty: [N] ``-log P(observed category | rest of the map)``, nats; NaN for
             places without an observed category.
         partitions: K of the instance SPN.
@@ -288,18 +296,13 @@ class TemplateModel:
     def evidence_log_likelihood(
         self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = DEFAULT_SEED
     ) -> float:
-        """Per-place ``log S(e)`` of the map's own evidence (observed categories of visited
-        places; soft evidence replaced by its MPE category, see
-        :func:`~topo_spn.models.map_evidence.hardened`; placeholders marginalised), over the
-        places with evidence: the novelty score's raw measure, computed exactly as
+        """The novelty score's raw measure of the map's own evidence (per-place ``log S``,
+        see ``TemplateInference.per_place_log_likelihood``), computed exactly as
         :meth:`infer` does, so that calibration and scoring compare like with like."""
         lam = self.evidence(topo_map)
-        informed = int(informed_places(lam).sum())
-        if informed == 0:
+        if not informed_places(lam).any():
             return float("nan")
-        instance = self.instance(topo_map, partitions, seed)
-        lam_t = torch.from_numpy(lam).to(torch.float32)[None]
-        return _novelty_log_likelihood(instance, lam, lambda: instance.mpe(lam_t).assignment[0].numpy(), None) / informed
+        return _novelty_measure(self.instance(topo_map, partitions, seed), lam, None)
 
     # ------------------------------------------------------------------ inference
     def infer(
@@ -345,15 +348,13 @@ class TemplateModel:
             query, mpe = structure.instance.answer(lam_t, "posterior", warm=True)
             marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
         log_likelihood = float(query.log_likelihood[0])
-        count = int(informed.sum())
-        assignment = mpe.assignment[0].numpy()
-        per_place = _novelty_log_likelihood(structure.instance, lam, lambda: assignment, log_likelihood) / count if count else math.nan
+        per_place = _novelty_measure(structure.instance, lam, log_likelihood)
         place_novelty = np.where(observed >= 0, query.log_loo_ratio[0].double().numpy(), np.nan)
         return TemplateInference(
             place_ids=ids,
             categories=self.categories,
             marginals=marginals[0].double().numpy(),
-            mpe=assignment,
+            mpe=mpe.assignment[0].numpy(),
             log_likelihood=log_likelihood,
             per_place_log_likelihood=per_place,
             novelty=self.calibration.score(per_place),
@@ -406,17 +407,25 @@ class _Structure:
         return self._map_bp
 
 
-def _novelty_log_likelihood(
-    instance: InstanceSPN, lam: np.ndarray, assignment: Callable[[], np.ndarray], log_s: float | None
-) -> float:
-    """``log S`` of ``lam`` with soft rows replaced by their category in ``assignment`` (the
-    novelty score's raw measure, see :func:`~topo_spn.models.map_evidence.hardened`;
-    ``assignment`` gives the MPE categories when needed);
-    ``log_s``: ``log S(lam)`` when already known, returned as is for evidence without soft rows."""
-    hard = hardened(lam, assignment)
-    if hard is None:
-        return log_s if log_s is not None else float(instance.log_likelihood(torch.from_numpy(lam).to(torch.float32)[None])[0])
-    return float(instance.log_likelihood(torch.from_numpy(hard).to(torch.float32)[None])[0])
+def _novelty_measure(instance: InstanceSPN, lam: np.ndarray, log_s: float | None) -> float:
+    """Per-place ``log S`` of ``lam``'s informed places, or, where some rows are soft, of its
+    observed categories alone (see ``TemplateInference.per_place_log_likelihood``); ``log_s``:
+    ``log S(lam)`` when already known. NaN without an informed (or, with soft rows, an
+    observed) place."""
+    informed, observed = informed_places(lam), observed_categories(lam) >= 0
+    soft = informed & ~observed
+    if soft.any():
+        if not observed.any():
+            return math.nan
+        lam = np.where(soft[:, None], 1.0, lam)
+        log_s, count = None, int(observed.sum())
+    else:
+        count = int(informed.sum())
+    if count == 0:
+        return math.nan
+    if log_s is None:
+        log_s = float(instance.log_likelihood(torch.from_numpy(lam).to(torch.float32)[None])[0])
+    return log_s / count
 
 
 def _density(partitions: PartitionSet) -> float:

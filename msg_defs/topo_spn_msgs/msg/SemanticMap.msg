@@ -34,6 +34,8 @@ float64 log_likelihood
 # Novelty score of the map in [0, 1]: the fraction of the model's held-in
 # training maps that are more typical (per-place likelihood) than this one.
 # 0.5 is typical, near 1 is unlike anything the model was trained on.
+# Scored on the places with an observed category (soft evidence, e.g. a place
+# classifier's, is on another likelihood scale); NaN when no place has one.
 float64 novelty
 
 # Method that produced the beliefs: "template" or "place_grid".
