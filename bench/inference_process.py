@@ -7,6 +7,8 @@ arrival by the revision it answers.
 
 from __future__ import annotations
 
+import statistics
+
 import os
 import signal
 import subprocess
@@ -41,11 +43,13 @@ def _private_domain() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def start_node(model_path: Path, partitions: int) -> subprocess.Popen:
+def start_node(model_path: Path, partitions: int, namespace: str = "") -> subprocess.Popen:
+    """The node, under ``namespace`` (e.g. ``/robot1``) if given: one of several robots."""
     _private_domain()
+    remap = ["-r", f"__ns:={namespace}"] if namespace else []
     return subprocess.Popen(
         [sys.executable, "-m", "topo_spn.ros.inference_node", "--ros-args",
-         "-p", f"model_path:={model_path}", "-p", f"partitions:={partitions}", "-p", "publish_markers:=false"],
+         "-p", f"model_path:={model_path}", "-p", f"partitions:={partitions}", "-p", "publish_markers:=false", *remap],
         start_new_session=True,
     )
 
@@ -69,15 +73,31 @@ class BenchClient:
             rclpy.spin_once(self.node, timeout_sec=0.05)
 
 
+def attach_client(node: Node, namespace: str = "") -> BenchClient:
+    """A BenchClient on ``node`` for the spn_inference node under ``namespace``; one node can
+    hold several (one per robot)."""
+    prefix = f"{namespace}/" if namespace else ""
+    client = BenchClient(node, node.create_publisher(TopologicalMap, f"{prefix}topo_map", LATCHED))
+    node.create_subscription(
+        SemanticMap, f"{prefix}semantic_map", lambda m: client.replies.setdefault(m.map_revision, time.perf_counter()), LATCHED
+    )
+    return client
+
+
 @contextmanager
-def bench_client(name: str) -> Iterator[BenchClient]:
+def bench_client(name: str, namespace: str = "") -> Iterator[BenchClient]:
     _private_domain()
     rclpy.init()
     node = rclpy.create_node(name)
-    client = BenchClient(node, node.create_publisher(TopologicalMap, "topo_map", LATCHED))
-    node.create_subscription(SemanticMap, "semantic_map", lambda m: client.replies.setdefault(m.map_revision, time.perf_counter()), LATCHED)
     try:
-        yield client
+        yield attach_client(node, namespace)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def latency_summary(values: list[float]) -> str:
+    """Median, p90 and min of latencies (ms), sorted or not, and how many there are."""
+    values = sorted(values)
+    p90 = values[int(0.9 * (len(values) - 1))]
+    return f"median {statistics.median(values):7.1f} ms  p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"

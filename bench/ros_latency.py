@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import statistics
 import sys
 import time
 
 import numpy as np
 import rclpy
-from inference_process import BenchClient, bench_client, start_node, stop_node, train_model
+from inference_process import BenchClient, bench_client, latency_summary, start_node, stop_node, train_model
 
 from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
@@ -85,11 +84,7 @@ def main() -> int:
                     if not values:
                         print(f"{label:>6} places ({len(topo_map)}), {path}: no replies")
                         continue
-                    p90 = values[int(0.9 * (len(values) - 1))]
-                    print(
-                        f"{label:>6} places ({len(topo_map):5d}), {path:8s}: median {statistics.median(values):7.1f} ms  "
-                        f"p90 {p90:7.1f} ms  min {values[0]:7.1f} ms  ({len(values)} replies)"
-                    )
+                    print(f"{label:>6} places ({len(topo_map):5d}), {path:8s}: {latency_summary(values)}")
     finally:
         stop_node(node_process)
     return 0

@@ -2,6 +2,7 @@
 #   spn_inference --ros-args --params-file config/spn_inference.yaml -p model_path:=model.tspn
 /**/spn_inference:
   ros__parameters:
+    autostart: true                # false: wait for a lifecycle manager (configure, activate)
     model_path: ""                 # written by `topo-spn train`
     method: template               # template or place_grid
     partitions: 40                 # K

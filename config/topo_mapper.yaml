@@ -25,3 +25,4 @@
     max_grid_cells: 400000000      # 20,000 x 20,000
     max_coordinate: 1000000.0      # m: grid origins, extents and poses
     diagnostics_period: 1.0
+    autostart: true                # false: wait for a lifecycle manager (configure, activate)

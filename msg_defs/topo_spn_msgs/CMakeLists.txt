@@ -11,6 +11,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SemanticMap.msg"
   "msg/Room.msg"
   "msg/RoomAnnotations.msg"
+  "srv/SaveMap.srv"
+  "srv/LoadMap.srv"
+  "srv/LoadModel.srv"
+  "srv/Infer.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

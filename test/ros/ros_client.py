@@ -7,7 +7,10 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from rclpy.node import Node
+
+from topo_spn.data.grid import OccupancyGrid
 
 
 class Client:
@@ -52,3 +55,13 @@ def publish_each_until_rejected(client: Client, publisher: Any, diagnostics: lis
     for count, msg in enumerate(msgs, start=1):
         publisher.publish(msg)
         client.spin_until(lambda: latest_stat(diagnostics, counter) >= start + count, 20, f"rejection of input {count}")
+
+
+def grid_msg(grid: OccupancyGrid) -> OccupancyGridMsg:
+    """``grid`` (topo_spn.data.grid) as the nav_msgs/OccupancyGrid a map server publishes."""
+    msg = OccupancyGridMsg()
+    msg.info.width, msg.info.height, msg.info.resolution = grid.width, grid.height, grid.resolution
+    msg.info.origin.position.x, msg.info.origin.position.y = grid.origin_x, grid.origin_y
+    msg.info.origin.orientation.w = 1.0
+    msg.data = grid.data.reshape(-1).tolist()
+    return msg

@@ -10,7 +10,7 @@ import torch
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from processes import process_group, run_python
-from ros_client import Client
+from ros_client import Client, grid_msg
 from topo_spn_msgs.msg import TopologicalMap
 
 from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples, save_place_classifier
@@ -31,15 +31,6 @@ def floor_bag(tmp_path_factory):
     floor = generate_floor(5)
     floor.poses = floor.poses[:TOUR_POSES]
     return floor, write_sequence_bag(floor, tmp_path_factory.mktemp("floor") / "floor_005")
-
-
-def _rclpy_grid(grid) -> OccupancyGrid:
-    msg = OccupancyGrid()
-    msg.info.width, msg.info.height, msg.info.resolution = grid.width, grid.height, grid.resolution
-    msg.info.origin.position.x, msg.info.origin.position.y = grid.origin_x, grid.origin_y
-    msg.info.origin.orientation.w = 1.0
-    msg.data = grid.data.reshape(-1).tolist()
-    return msg
 
 
 def _spin_until_quiet(client: Client, maps: list, quiet_s: float, timeout: float) -> None:
@@ -103,7 +94,7 @@ def test_bad_grid_is_rejected_and_the_node_keeps_mapping(ros_env, floor_bag):
             bad.data = [0] * 7
             grid_pub.publish(bad)
             time.sleep(0.5)
-            grid_pub.publish(_rclpy_grid(floor.grid))
+            grid_pub.publish(grid_msg(floor.grid))
             pose = PoseWithCovarianceStamped()
             pose.pose.pose.position.x, pose.pose.pose.position.y = float(floor.poses[0, 1]), float(floor.poses[0, 2])
             for _ in range(40):
@@ -135,7 +126,7 @@ def test_odometry_poses_drive_the_mapper_when_enabled(ros_env, floor_bag):
             grid_pub = client.node.create_publisher(OccupancyGrid, "/map", LATCHED)
             odom_pub = client.node.create_publisher(Odometry, "/odom", STREAM)
             client.spin_until(lambda: odom_pub.get_subscription_count() > 0, 20, "the odometry subscription")
-            grid_pub.publish(_rclpy_grid(floor.grid))
+            grid_pub.publish(grid_msg(floor.grid))
             odom = Odometry()
             odom.pose.pose.position.x, odom.pose.pose.position.y = float(floor.poses[0, 1]), float(floor.poses[0, 2])
             deadline = time.monotonic() + 20

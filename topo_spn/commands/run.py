@@ -2,7 +2,9 @@
 
 ``topo_mapper`` and ``spn_inference`` share one single-threaded executor; parameters come
 from params files (default: the package's config/topo_mapper.yaml and
-config/spn_inference.yaml) and any further ``--ros-args``.
+config/spn_inference.yaml) and any further ``--ros-args``. ``--namespace robot1`` puts both
+nodes, and so every relative topic they use, under ``/robot1``: one process per robot on a
+shared DDS network.
 """
 
 from __future__ import annotations
@@ -23,10 +25,32 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", help="model file for spn_inference (sets its model_path)")
     parser.add_argument("--method", choices=("template", "place_grid"), help="spn_inference method")
     parser.add_argument(
+        "--namespace", default="",
+        help="namespace of both nodes and their topics, e.g. robot1 (one process per robot on one network)",
+    )
+    parser.add_argument(
         "--params-file", action="append", type=Path, default=None,
         help="ROS params file (repeatable; default: config/topo_mapper.yaml and config/spn_inference.yaml)",
     )
     parser.set_defaults(func=run)
+
+
+def absolute_namespace(namespace: str) -> str:
+    """``robot1`` or ``/robot1/`` -> ``/robot1``; an empty namespace stays the root ``/``."""
+    return "/" + namespace.strip("/")
+
+
+def namespace_problem(namespace: str) -> str | None:
+    """Why ``namespace`` is not a valid ROS namespace, or None: checked before rclpy starts,
+    which would otherwise fail with a traceback when the first node is created."""
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
+    try:
+        validate_namespace(absolute_namespace(namespace))
+    except InvalidNamespaceException as exc:
+        return f"--namespace {namespace!r}: {exc}"
+    return None
 
 
 def ros_arguments(args: argparse.Namespace) -> list[str]:
@@ -41,6 +65,8 @@ def ros_arguments(args: argparse.Namespace) -> list[str]:
         ros += ["-p", f"spn_inference:model_path:={args.model}"]
     if args.method:
         ros += ["-p", f"spn_inference:method:={args.method}"]
+    if absolute_namespace(args.namespace) != "/":
+        ros += ["-r", f"__ns:={absolute_namespace(args.namespace)}"]
     extra = [a for a in args.ros_args if a != "--ros-args"]
     return ros + extra
 
@@ -50,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
     from topo_spn.ros.mapper_node import TopoMapperNode
     from topo_spn.ros.spinning import spin_nodes
 
+    if (problem := namespace_problem(args.namespace)) is not None:
+        print(f"topo-spn run: {problem}", file=sys.stderr)
+        return 2
     for path in args.params_file or []:
         if not path.is_file():
             print(f"topo-spn run: no such params file: {path}", file=sys.stderr)

@@ -151,18 +151,63 @@ class TopologicalMapper:
 
     def __init__(self, categories: Iterable[str], config: MapperConfig | None = None) -> None:
         self.config = config or MapperConfig()
-        self._map = TopoMap(tuple(categories))
         self._grid: OccupancyGrid | None = None
         self._grid_owned = False  # True once patches were pasted into a private copy
         self._grid_version = 0
-        self._checked: dict[int, int] = {}  # place id -> grid version it was validated against
+        self._next_id = 0
+        self._analysis: tuple[tuple[int, int, int], LocalGrid, ExistenceField] | None = None
+        self._adopt(TopoMap(tuple(categories)), updates=0)
+
+    def _adopt(self, topo_map: TopoMap, updates: int) -> None:
+        """Make ``topo_map`` the map, with what the mapper keeps beside it rebuilt from the
+        map alone (a saved map holds no more): each edge is a feasible pair at its cost, an
+        edge between two visited places a robot-path edge (kept, as the robot's path always
+        is), and each place is revalidated the first time a window covers it again."""
+        self._map = topo_map
+        self._updates = updates  # seeds the placeholder selection of the next update
+        self._current: int | None = None
         self._index = SpatialIndex(2.0 * self.config.place_separation)
+        self._checked: dict[int, int] = {}  # place id -> grid version it was validated against
         self._feasible: dict[int, dict[int, float]] = {}  # affordance pairs before pruning
         self._path_edges: set[tuple[int, int]] = set()
-        self._current: int | None = None
-        self._next_id = 0
-        self._updates = 0
-        self._analysis: tuple[tuple[int, int, int], LocalGrid, ExistenceField] | None = None
+        for place in topo_map.places.values():
+            self._index.insert(place.id, place.x, place.y)
+            self._checked[place.id] = self._grid_version - 1
+            self._feasible[place.id] = {}
+        for a, b, cost in topo_map.edges():
+            self._feasible[a][b] = self._feasible[b][a] = cost
+            if not (topo_map.places[a].placeholder or topo_map.places[b].placeholder):
+                self._path_edges.add((a, b))
+
+    # ------------------------------------------------------------------ restore / reset
+    def restore(
+        self, topo_map: TopoMap, grid: OccupancyGrid, pose: Sequence[float] | None = None, updates: int = 0
+    ) -> None:
+        """Resume mapping from a saved map and its grid (the map is taken, not copied).
+
+        New place ids continue after the map's largest; ``pose`` (x, y[, yaw]), the robot's
+        last, makes the nearest visited place within reach the current one, so that the next
+        move joins it by a path edge; ``updates`` is how many updates built the map (the
+        seed of the next placeholder selection, as if mapping had not stopped). Raises
+        :class:`MapperInputError`, the mapper unchanged, for a map over other categories."""
+        if tuple(topo_map.categories) != self._map.categories:
+            raise MapperInputError(
+                f"the map's categories ({', '.join(topo_map.categories)}) are not this mapper's ({', '.join(self._map.categories)})"
+            )
+        xy = None if pose is None else _parse_pose(pose)
+        self._grid, self._grid_owned = grid, False
+        self._grid_version += 1
+        self._adopt(topo_map, updates)
+        self._next_id = max(topo_map.places, default=-1) + 1
+        if xy is not None:
+            ids, _ = self._index.near(xy[0], xy[1], self.config.reach_radius)
+            self._current = next((i for i in ids if not topo_map.places[i].placeholder), None)
+
+    def reset(self) -> None:
+        """Forget the map and start an empty one. The grid stays (map_server sends it only
+        once); the revision goes on from the old map's, so that subscribers see a newer
+        map, and so do place ids, so that no id ever names two places."""
+        self._adopt(TopoMap(self._map.categories, revision=self._map.revision + 1), updates=0)
 
     # ------------------------------------------------------------------ queries
     @property
