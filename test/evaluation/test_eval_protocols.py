@@ -18,9 +18,11 @@ from topo_spn.evaluation.data import (
     data_settings,
     load_cold_eval_maps,
 )
-from topo_spn.evaluation.protocols import GRAPHSPN_LEVELS, ball_occlusion, graphspn_noisy_evidence
+from topo_spn.evaluation.protocols import GRAPHSPN_LEVELS, ball_occlusion, graphspn_noisy_evidence, swapped
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import Place, TopoMap
+from topo_spn.models.map_evidence import labels
+from topo_spn.report.place_grid_tasks import swap_labels
 
 CLASSES = ("DW", "CR", "1PO", "2PO")
 
@@ -224,3 +226,10 @@ def test_neighbour_set_oracle_takes_the_majority_class_of_each_neighbour_set() -
     # {CR}: CR, DW -> a tie, the first seen (CR) wins; {CR, DW}: CR x3 -> CR
     assert accuracy.per_class["CR"] == 1.0 and accuracy.per_class["1PO"] == 1.0
     assert accuracy.per_class["DW"] == 0.5  # place 5 ({CR, 1PO}) is right, place 2 ({CR}) is not
+
+
+def test_a_swap_is_the_same_on_indices_and_on_a_map() -> None:
+    m = eval_map(np.array([0, 1, 1, 2, -1, 3]), [(0, 1), (1, 2)])
+    novel = swap_labels(m.topo_map, "CR", "1PO")
+    assert labels(novel, CLASSES).tolist() == swapped(m.truth, 1, 2).tolist() == [0, 2, 2, 1, -1, 3]
+    assert [p.category for p in m.topo_map.places.values()][1] == "CR"  # the map itself is unchanged

@@ -9,8 +9,9 @@ import pytest
 
 from topo_spn.data.synth import generate_floor
 from topo_spn.graph.categories import RAW_LABELS
-from topo_spn.mapping import TopologicalMapper
-from topo_spn.mapping.evaluation import RunReport, map_sequence, thin_path
+from topo_spn.mapping import MapperConfig, TopologicalMapper
+from topo_spn.mapping.evaluation import RunReport, map_sequence
+from topo_spn.mapping.thinning import thin_path
 
 SEEDS = (0, 1)
 
@@ -18,9 +19,10 @@ SEEDS = (0, 1)
 def _drive(seed: int) -> tuple[RunReport, TopologicalMapper]:
     floor = generate_floor(seed)
     # Poses at 10 Hz, 5 cm apart: map when the robot moved 0.3 m, as the node does.
-    path = thin_path(floor.poses[:, 1:3], 0.3)
+    config = MapperConfig(min_update_distance=0.3)
+    path = thin_path(floor.poses[:, 1:3], config.min_update_distance)
     floor = dataclasses.replace(floor, poses=np.column_stack([np.arange(len(path)), path, np.zeros(len(path))]))
-    mapper = TopologicalMapper(RAW_LABELS)
+    mapper = TopologicalMapper(RAW_LABELS, config)
     return map_sequence(floor, mapper), mapper
 
 

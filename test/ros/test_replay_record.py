@@ -1,5 +1,6 @@
 """`topo-spn replay` and `topo-spn record` in separate processes: a bag replayed over DDS and
-recorded again reads back as the same sequence; a corrupt bag or missing topic is refused."""
+recorded again reads back as the same sequence; a corrupt bag or missing topic is refused.
+In process: the recorder keeps its bag only when its block ends normally."""
 
 from __future__ import annotations
 
@@ -10,12 +11,17 @@ import time
 import numpy as np
 import pytest
 from processes import process_group, run_python
+from ros_client import Client
+from rosbags.rosbag2 import Reader
+from std_msgs.msg import String
 
 from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Room, Sequence
 from topo_spn.graph.examples import example_map
 from topo_spn.graph.topo_map import maps_close
+from topo_spn.ros.qos import LATCHED
+from topo_spn.ros.record import BagRecorder
 
 TOPICS = ["/map", "/amcl_pose", "/topo_map", "/rooms"]
 
@@ -80,3 +86,18 @@ def test_replay_and_train_refuse_a_missing_topic_a_flipped_bit_and_a_truncated_b
     data_file.write_bytes(intact[:200])
     result = run_python(ros_env, "-m", "topo_spn.cli", "replay", str(source), "--hold", "0")
     assert result.returncode == 1 and str(source) in result.stderr
+
+
+def test_a_recording_is_kept_when_its_block_ends_normally_and_discarded_on_an_exception(ros_env, tmp_path):
+    client = Client()
+    try:
+        client.node.create_publisher(String, "/chatter", LATCHED).publish(String(data="hello"))
+        with BagRecorder(client.node, tmp_path / "kept", ["/chatter"]) as recorder:
+            client.spin_until(lambda: recorder.stats.messages["/chatter"] == 1, 20, "the recorded message")
+        with pytest.raises(RuntimeError, match="recording failed"), BagRecorder(client.node, tmp_path / "failed", ["/chatter"]):
+            raise RuntimeError("recording failed")
+    finally:
+        client.close()
+    assert [path.name for path in tmp_path.iterdir()] == ["kept"]  # no bag, nor staging folder, of the failed one
+    with Reader(tmp_path / "kept") as reader:
+        assert reader.message_count == 1

@@ -34,7 +34,7 @@ import numpy as np
 from topo_spn.classifier.evaluation import ClassifierScores, score_classifier
 from topo_spn.classifier.model import ClassifierConfig, PlaceClassifier
 from topo_spn.classifier.samples import PlaceSamples, place_samples
-from topo_spn.data.cold import BUILDINGS, iter_cold_sequences
+from topo_spn.data.cold import cold_buildings, iter_cold_sequences
 from topo_spn.graph.categories import load_category_set
 
 CANDIDATES: dict[str, ClassifierConfig] = {
@@ -48,7 +48,7 @@ CANDIDATES: dict[str, ClassifierConfig] = {
 def cold_samples(cold_dir: str, category_set: str) -> dict[str, PlaceSamples]:
     """The labelled visited places of each COLD building, unknown class kept."""
     categories = load_category_set(category_set)
-    return {b: place_samples(iter_cold_sequences(cold_dir, b, progress=False), categories) for b in BUILDINGS}
+    return {b: place_samples(iter_cold_sequences(cold_dir, b, progress=False), categories) for b in cold_buildings(cold_dir)}
 
 
 def cross_building(

@@ -1,7 +1,9 @@
 """``topo-spn import-cold SRC OUT``: the COLD topological maps as sequence bags.
 
 One bag per sequence at ``OUT/<building>/<sequence>`` (see :mod:`topo_spn.data.bags`), then a
-per-building summary, so an import can be checked against the dataset's known sizes.
+per-building summary, so an import can be checked against the dataset's known sizes. Buildings
+and sequences are the folders of ``SRC/topomaps`` (see :mod:`topo_spn.data.cold`), so a building
+added in the COLD layout imports as Stockholm and Freiburg do.
 """
 
 from __future__ import annotations
@@ -18,13 +20,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "import-cold",
         help="convert the COLD maps and floor plans into sequence bags",
-        description="Read COLD (SRC holds topomaps/ and groundtruth/) and write one bag per "
-        "sequence to OUT/<building>/<sequence>.",
+        description="Read COLD (SRC holds topomaps/<building>/<sequence>/ and "
+        "groundtruth/<building>/<floor or sequence>/) and write one bag per sequence to "
+        "OUT/<building>/<sequence>. Every building folder found is imported.",
     )
     parser.add_argument("src", type=Path, metavar="SRC", help="COLD data folder, e.g. ../shared/data/cold")
     parser.add_argument("out", type=Path, metavar="OUT", help="output folder for the bags")
     parser.add_argument("--storage", default="mcap", help="bag storage: mcap (default) or sqlite3")
-    parser.add_argument("--building", help="import only this building (Stockholm or Freiburg)")
+    parser.add_argument("--building", help="import only this building (a folder of SRC/topomaps, e.g. Freiburg)")
     parser.add_argument("--sequences", default="*", metavar="PATTERN", help="shell pattern on sequence names")
     parser.add_argument("--overwrite", action="store_true", help="replace existing bags")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

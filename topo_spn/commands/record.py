@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 
@@ -19,12 +18,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
     from topo_spn.ros.introspection import IntrospectionError
     from topo_spn.ros.record import BagRecorder
-    from topo_spn.ros.spinning import tool_node
+    from topo_spn.ros.spinning import spin_until_stopped, tool_node
 
     with tool_node("topo_spn_record") as node:
         try:
@@ -33,13 +29,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"topo-spn record: {exc}", file=sys.stderr)
             return 1
         print(f"recording {', '.join(args.topics)} to {args.out}", flush=True)
-        deadline = time.monotonic() + args.duration
-        try:
-            while args.duration <= 0 or time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            stats = recorder.close()  # before tool_node destroys the node and shuts rclpy down
-    print("recorded " + ", ".join(f"{n} on {t}" for t, n in stats.messages.items()), flush=True)
+        with recorder:  # Ctrl-C ends the spinning, not the block: the bag is kept
+            spin_until_stopped(node, args.duration if args.duration > 0 else None)
+    print("recorded " + ", ".join(f"{n} on {t}" for t, n in recorder.stats.messages.items()), flush=True)
     return 0

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 
@@ -29,12 +28,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import rclpy
-
     from topo_spn.data.bags import BagError
     from topo_spn.ros.introspection import IntrospectionError
     from topo_spn.ros.replay import BagReplayer
-    from topo_spn.ros.spinning import tool_node
+    from topo_spn.ros.spinning import spin_for, tool_node
 
     try:
         with tool_node("topo_spn_replay") as node:
@@ -43,9 +40,7 @@ def run(args: argparse.Namespace) -> int:
             for warning in stats.warnings:
                 print(f"topo-spn replay: warning: {warning}", file=sys.stderr, flush=True)
             print(f"replayed {stats.messages} messages on {', '.join(stats.topics)} in {stats.duration_s:.2f} s", flush=True)
-            deadline = time.monotonic() + args.hold
-            while args.hold < 0 or time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.1)
+            spin_for(node, None if args.hold < 0 else args.hold)  # late subscribers still get latched data
         return 0
     except (BagError, IntrospectionError, ValueError) as exc:
         print(f"topo-spn replay: {exc}", file=sys.stderr)

@@ -35,27 +35,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def absolute_namespace(namespace: str) -> str:
-    """``robot1`` or ``/robot1/`` -> ``/robot1``; an empty namespace stays the root ``/``."""
-    return "/" + namespace.strip("/")
-
-
-def namespace_problem(namespace: str) -> str | None:
-    """Why ``namespace`` is not a valid ROS namespace, or None: checked before rclpy starts,
-    which would otherwise fail with a traceback when the first node is created."""
-    from rclpy.exceptions import InvalidNamespaceException
-    from rclpy.validate_namespace import validate_namespace
-
-    try:
-        validate_namespace(absolute_namespace(namespace))
-    except InvalidNamespaceException as exc:
-        return f"--namespace {namespace!r}: {exc}"
-    return None
-
-
 def ros_arguments(args: argparse.Namespace) -> list[str]:
     """The ROS command line both nodes are initialised with."""
     from topo_spn.config_files import find_config
+    from topo_spn.ros.spinning import absolute_namespace
 
     files = args.params_file or [find_config("topo_mapper.yaml"), find_config("spn_inference.yaml")]
     ros = ["--ros-args"]
@@ -74,7 +57,7 @@ def ros_arguments(args: argparse.Namespace) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from topo_spn.ros.inference_node import SpnInferenceNode
     from topo_spn.ros.mapper_node import TopoMapperNode
-    from topo_spn.ros.spinning import spin_nodes
+    from topo_spn.ros.spinning import namespace_problem, spin_nodes
 
     if (problem := namespace_problem(args.namespace)) is not None:
         print(f"topo-spn run: {problem}", file=sys.stderr)

@@ -24,7 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("bags", nargs="*", type=Path, metavar="BAGS", help="sequence bags, or folders holding bags")
     parser.add_argument("--cold", type=Path, metavar="DIR", help="also train on every map of this COLD data folder")
-    parser.add_argument("--building", help="with --cold: only this building (Stockholm or Freiburg)")
+    parser.add_argument("--building", help="with --cold: only this building (a folder of DIR/topomaps, e.g. Stockholm)")
     parser.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model file to write")
     parser.add_argument(
         "--method", choices=("template", "place_grid", "place_classifier"), default="template", help="which model to train"

@@ -1,9 +1,12 @@
 """The COLD topological maps and floor plans (``../shared/data/cold``, format in its README).
 
 Layout: ``topomaps/<building>/<sequence>/{nodes,rooms}.dat`` and
-``groundtruth/<building>/<floor>/{map.yaml,map.png,labels.json}``; a sequence's ground-truth
-folder is the first ``_``-separated part of its name (``floor6_base_cloudy_a1`` -> ``floor6``,
-``seq2_night1`` -> ``seq2``).
+``groundtruth/<building>/<floor or sequence>/{map.yaml,map.png,labels.json}``. Buildings and
+sequences are the folders found there, so a building added in this layout needs no code. A
+sequence's ground-truth folder is the longest ``_``-prefix of its name that is a folder:
+Stockholm names them after floors (``floor6_base_cloudy_a1`` -> ``floor6``), Freiburg after
+the sequence a run belongs to (``seq2_night1`` -> ``seq2``), and a folder named after the
+whole sequence would be found too.
 
 Choices, checked against the data:
 
@@ -36,7 +39,11 @@ from topo_spn.data.sequence import Room, Sequence
 from topo_spn.graph.categories import RAW_LABELS
 from topo_spn.graph.topo_map import Place, TopoMap
 
+# The buildings of the published dataset, in its order: discovery lists them first, in this
+# order, so that every list of sequences over both stays as it always was.
 BUILDINGS: tuple[str, ...] = ("Stockholm", "Freiburg")
+LAYOUT = "topomaps/<building>/<sequence>/{nodes,rooms}.dat"  # what error messages say was expected
+SEQUENCE_FILES = ("nodes.dat", "rooms.dat")
 VIEWS = 8  # neighbour groups per nodes.dat line, one per 45-degree sector
 NODES_COLUMNS = 10 + 3 * VIEWS
 SAME_TIME_STEP = 1e-3  # s between poses whose scans have equal timestamps
@@ -72,11 +79,18 @@ class ColdSequenceFiles:
 
     @classmethod
     def from_dir(cls, seq_dir: Path | str) -> ColdSequenceFiles:
-        """Files of ``<root>/topomaps/<building>/<sequence>``."""
+        """Files of ``<root>/topomaps/<building>/<sequence>``.
+
+        The ground-truth folder is the most specific of :func:`groundtruth_candidates` that
+        exists; where none does, the shortest, so that loading the floor plan reports it
+        missing (:func:`check_groundtruth`) while the topological map still loads.
+        """
         seq_dir = Path(seq_dir)
         building, root = seq_dir.parent.name, seq_dir.parent.parent.parent
-        floor = seq_dir.name.split("_")[0]
-        return cls(building, seq_dir.name, seq_dir, root / "groundtruth" / building / floor)
+        folder = root / "groundtruth" / building
+        names = groundtruth_candidates(seq_dir.name)
+        groundtruth = next((folder / n for n in names if (folder / n).is_dir()), folder / names[-1])
+        return cls(building, seq_dir.name, seq_dir, groundtruth)
 
     @property
     def name(self) -> str:
@@ -100,25 +114,78 @@ class ColdSequenceFiles:
         return self.groundtruth_dir / "labels.json"
 
 
+def groundtruth_candidates(sequence: str) -> list[str]:
+    """Names the ground-truth folder of ``sequence`` may have, most specific first: the whole
+    name, then each shorter ``_``-prefix (``seq2_night1`` -> ``seq2_night1``, ``seq2``). A floor
+    and the sequence a run belongs to are both such prefixes in the COLD naming."""
+    parts = sequence.split("_")
+    return ["_".join(parts[:n]) for n in range(len(parts), 0, -1)]
+
+
+def check_groundtruth(files: ColdSequenceFiles) -> None:
+    """The ground-truth folder of a sequence must exist: its floor plan is part of the sequence."""
+    if not files.groundtruth_dir.is_dir():
+        names = " or ".join(groundtruth_candidates(files.sequence))
+        raise ColdFormatError(
+            f"{files.topomap_dir}: no ground-truth folder in {files.groundtruth_dir.parent}: expected one "
+            f"named {names} (the floor or sequence of the run: its name or a '_'-prefix of it)"
+        )
+
+
+def cold_buildings(root: Path | str) -> tuple[str, ...]:
+    """The buildings under ``root``: the folders in its ``topomaps/``, Stockholm and Freiburg
+    first (see :data:`BUILDINGS`), any other by name."""
+    root = Path(root)
+    if not (root / "topomaps").is_dir():
+        raise ColdFormatError(f"{root}: not a COLD data folder (no topomaps/; expected {LAYOUT})")
+    buildings = [d.name for d in _subfolders(root / "topomaps")]
+    if not buildings:
+        raise ColdFormatError(f"{root / 'topomaps'}: no building folders (expected {LAYOUT})")
+    known = {name: i for i, name in enumerate(BUILDINGS)}
+    return tuple(sorted(buildings, key=lambda b: (known.get(b, len(known)), b)))
+
+
 def find_cold_sequences(
     root: Path | str, building: str | None = None, pattern: str = "*"
 ) -> list[ColdSequenceFiles]:
     """Sequences under ``root`` (the folder holding ``topomaps/``), by building then name.
 
     ``building`` restricts to one building; ``pattern`` is a shell pattern on sequence names.
+    Only ``topomaps/`` is needed: the floor plans are checked when they are loaded.
     """
     root = Path(root)
-    buildings = BUILDINGS if building is None else (building,)
-    if building is not None and building not in BUILDINGS:
-        raise ColdFormatError(f"unknown COLD building {building!r}; the buildings are {list(BUILDINGS)}")
-    if not (root / "topomaps").is_dir():
-        raise ColdFormatError(f"{root}: not a COLD data folder (no topomaps/)")
+    buildings = cold_buildings(root)
+    if building is not None and building not in buildings:
+        raise ColdFormatError(
+            f"unknown COLD building {building!r}: no folder {root / 'topomaps' / building}; "
+            f"the buildings are {list(buildings)}"
+        )
     return [
         ColdSequenceFiles.from_dir(d)
-        for b in buildings
-        for d in sorted((root / "topomaps" / b).glob("*"))
-        if d.is_dir() and fnmatch.fnmatchcase(d.name, pattern)
+        for b in (buildings if building is None else (building,))
+        for d in _sequence_folders(root / "topomaps" / b, pattern)
     ]
+
+
+def _sequence_folders(building_dir: Path, pattern: str) -> list[Path]:
+    """The sequence folders of a building whose names match ``pattern``, each checked to hold
+    nodes.dat and rooms.dat, so that a building laid out otherwise (a folder level more or
+    less) fails here, naming the folder, rather than as a missing file later."""
+    folders = _subfolders(building_dir)
+    if not folders:
+        raise ColdFormatError(f"{building_dir}: no sequence folders (expected {LAYOUT})")
+    matching = [d for d in folders if fnmatch.fnmatchcase(d.name, pattern)]
+    for folder in matching:
+        if missing := [name for name in SEQUENCE_FILES if not (folder / name).is_file()]:
+            raise ColdFormatError(
+                f"{folder}: not a COLD sequence folder (no {' or '.join(missing)}; expected {LAYOUT})"
+            )
+    return matching
+
+
+def _subfolders(folder: Path) -> list[Path]:
+    """The folders in ``folder`` by name, hidden ones (``.git``, ``.cache``) left out."""
+    return sorted(d for d in folder.iterdir() if d.is_dir() and not d.name.startswith("."))
 
 
 # ---------------------------------------------------------------------- nodes.dat / rooms.dat
@@ -301,8 +368,7 @@ def load_cold_sequence(
     many; sequences of one floor then share one (read-only) grid object.
     """
     files = _files(seq)
-    if not files.groundtruth_dir.is_dir():
-        raise ColdFormatError(f"{files.topomap_dir}: no ground-truth folder {files.groundtruth_dir}")
+    check_groundtruth(files)
     nodes = load_cold_nodes(files)
     grid = None if grids is None else grids.get(files.map_yaml)
     if grid is None:
@@ -321,8 +387,14 @@ def load_cold_sequence(
 def iter_cold_sequences(
     root: Path | str, building: str | None = None, pattern: str = "*", progress: bool = True
 ) -> Iterator[Sequence]:
-    """Every sequence under ``root`` (see :func:`find_cold_sequences`), with a progress bar."""
+    """Every sequence under ``root`` (see :func:`find_cold_sequences`), with a progress bar.
+
+    Every ground-truth folder is checked before the first sequence is loaded, so that an
+    import into bags stops on a layout error before writing any.
+    """
     grids: dict[Path, OccupancyGrid] = {}
     sequences = find_cold_sequences(root, building, pattern)
+    for files in sequences:
+        check_groundtruth(files)
     for files in tqdm(sequences, desc="COLD sequences", unit="seq", disable=not progress):
         yield load_cold_sequence(files, grids)

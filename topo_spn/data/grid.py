@@ -3,10 +3,18 @@
 Kept as a plain dataclass so mapping and data code work without ROS: ``data[row, col]``
 with row 0 at the origin's y (the bottom of the map image), values -1 unknown, 0 free,
 100 occupied, as in nav_msgs/OccupancyGrid.
+
+nav_msgs also allows 1..99 (occupancy probabilities, percent). One rule reads them
+everywhere: a value at or above :data:`OCCUPIED_THRESHOLD` is occupied, a smaller
+non-negative one free, a negative one unknown. :func:`grid_from_row_major` is the one
+converter of a message's row-major data: it keeps the raw values (bags round-trip exactly,
+and the place classifier applies the rule itself when it casts rays) or folds them into
+the three states by that rule (the mapper, whose analysis knows only the three).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,9 +22,7 @@ import numpy as np
 import yaml
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
-# nav_msgs values 1..99 are occupancy probabilities (percent); a cell at or above this one
-# counts as occupied (the mapper's rule). Negative values are unknown.
-OCCUPIED_THRESHOLD = 50
+OCCUPIED_THRESHOLD = 50  # occupancy percent from which a cell is occupied (module docstring)
 
 
 class GridError(ValueError):
@@ -65,6 +71,43 @@ class OccupancyGrid:
     def in_bounds(self, row: np.ndarray | int, col: np.ndarray | int) -> np.ndarray:
         row, col = np.asarray(row), np.asarray(col)
         return (row >= 0) & (row < self.height) & (col >= 0) & (col < self.width)
+
+
+def grid_from_row_major(
+    data: Sequence[int] | np.ndarray,
+    width: int,
+    height: int,
+    resolution: float,
+    origin_x: float = 0.0,
+    origin_y: float = 0.0,
+    *,
+    thresholded: bool,
+) -> OccupancyGrid:
+    """The grid of row-major ``data`` as nav_msgs/OccupancyGrid carries it (row 0 at the origin).
+
+    ``thresholded`` (a required choice, since callers need different things): False keeps
+    every value as it is; True requires -1..100 and folds the values into
+    UNKNOWN/FREE/OCCUPIED by :data:`OCCUPIED_THRESHOLD`. Raises :class:`GridError` for a
+    grid without cells, a length that is not ``width * height``, or (thresholded) values
+    outside -1..100. At most 3 bytes of temporaries per cell (int8 in, int8 out): grids can be huge."""
+    if width <= 0 or height <= 0:
+        raise GridError(f"grid has no cells ({width} x {height})")
+    array = np.asarray(data) if thresholded else np.asarray(data, dtype=np.int8)
+    if array.size != width * height:
+        raise GridError(f"grid data has {array.size} values for {width} x {height} = {width * height} cells")
+    values = array.reshape(height, width)
+    cells = _three_states(values) if thresholded else values.copy()  # a copy: the message keeps its buffer
+    return OccupancyGrid(cells, float(resolution), float(origin_x), float(origin_y))
+
+
+def _three_states(values: np.ndarray) -> np.ndarray:
+    """UNKNOWN/FREE/OCCUPIED (int8) of nav_msgs values -1..100 by :data:`OCCUPIED_THRESHOLD`."""
+    if values.min() < UNKNOWN or values.max() > OCCUPIED:
+        raise GridError("grid values must be -1 (unknown) or 0..100")
+    cells = np.full(values.shape, FREE, dtype=np.int8)
+    cells[values < 0] = UNKNOWN
+    cells[values >= OCCUPIED_THRESHOLD] = OCCUPIED
+    return cells
 
 
 def load_map_server_yaml(yaml_path: Path) -> OccupancyGrid:

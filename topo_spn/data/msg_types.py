@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from topo_spn.config_files import REPO_ROOT, install_prefixes
-from topo_spn.data.grid import OccupancyGrid
+from topo_spn.data.grid import OccupancyGrid, grid_from_row_major
 from topo_spn.data.sequence import Room
 from topo_spn.graph.topo_map import MapArrays, TopoMap, TopoMapError
 
@@ -132,22 +132,16 @@ def grid_to_msg(typestore: Typestore, grid: OccupancyGrid, t: float = 0.0) -> An
 
 
 def grid_from_msg(msg: Any) -> OccupancyGrid:
-    """Grid of a nav_msgs/OccupancyGrid (row-major, row 0 at the origin, as in ROS).
+    """Grid of a nav_msgs/OccupancyGrid with its raw values (a bag reads back as written;
+    see :func:`topo_spn.data.grid.grid_from_row_major` for the threshold rule users apply).
 
     The origin's rotation is not supported by :class:`OccupancyGrid` and must be zero.
     """
     info = msg.info
     if abs(_yaw(info.origin.orientation)) > 1e-9:
         raise ValueError("occupancy grids with a rotated origin are not supported")
-    data = np.asarray(msg.data, dtype=np.int8)
-    if data.size != info.width * info.height:
-        raise ValueError(f"grid data has {data.size} cells, info says {info.width} x {info.height}")
-    return OccupancyGrid(
-        data.reshape(info.height, info.width).copy(),
-        float(info.resolution),
-        float(info.origin.position.x),
-        float(info.origin.position.y),
-    )
+    origin = info.origin.position
+    return grid_from_row_major(msg.data, info.width, info.height, info.resolution, origin.x, origin.y, thresholded=False)
 
 
 # ---------------------------------------------------------------------- poses

@@ -18,6 +18,7 @@ from topo_spn.data.bags import BagError, read_timed_topics
 from topo_spn.data.msg_types import TOPOLOGICAL_MAP, SemanticMapArrays, open_typestore, semantic_map_from_msg, topo_map_from_msg
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.categories import CategorySet
+from topo_spn.graph.swap import swap_labels
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.mapping.labelling import label_points
 from topo_spn.models.loading import LoadedModel
@@ -75,16 +76,6 @@ def ground_truth(topo_map: TopoMap, floor: Sequence, category_set: CategorySet) 
     return [c if c in topo_map.categories else None for c in classes]
 
 
-def swapped(topo_map: TopoMap, pair: tuple[str, str]) -> TopoMap:
-    """A copy with the observed categories ``pair`` exchanged."""
-    a, b = pair
-    copy = topo_map.copy()
-    for place in list(copy.places.values()):
-        if place.category in pair:
-            copy.set_category(place.id, b if place.category == a else a)
-    return copy
-
-
 @dataclass(frozen=True)
 class Recording:
     """The demo's recorded bag: (receipt time in ns, message) pairs of /topo_map and of
@@ -137,7 +128,7 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
         visited_accuracy=_mean([mpe.get(int(arrays.ids[i])) == truth[i] for i in visited]),
         scored_visited=len(visited),
         novelty_real=model.infer(final_map, partitions=partitions).novelty,
-        novelty_swapped=model.infer(swapped(final_map, SWAP), partitions=partitions).novelty,
+        novelty_swapped=model.infer(swap_labels(final_map, *SWAP), partitions=partitions).novelty,
         latency_ms_median=statistics.median(latencies) if latencies else math.nan,
         latency_ms_max=max(latencies) if latencies else math.nan,
     )

@@ -24,6 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from topo_spn.evaluation.data import EvalMap
+from topo_spn.graph.swap import swapped as swapped  # the novelty protocol's labelling, with the other protocols
 from topo_spn.models.map_evidence import label_evidence
 
 PROTOCOLS = ("random_mask", "rooms", "noisy", "ball", "graphspn_noisy", "novelty")
@@ -170,8 +171,3 @@ def graphspn_noisy_evidence(
     lam = np.where(corrupted[..., None], corrupted_lam, correct_lam)
     lam = np.where(labelled[None, :, None], lam / lam.sum(axis=-1, keepdims=True), 1.0)
     return QueryBatch(lam, np.broadcast_to(labelled, (repeats, n)).copy(), corrupted)
-
-
-def swapped(truth: np.ndarray, a: int, b: int) -> np.ndarray:
-    """``truth`` with classes a and b exchanged."""
-    return np.where(truth == a, b, np.where(truth == b, a, truth))

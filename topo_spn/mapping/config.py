@@ -48,6 +48,8 @@ class MapperConfig:
     robot_radius: float = 0.15  # affordance paths keep this clearance (pooled grid: conservative by <= 1 cell)
     edge_max_fraction: float = 1.5  # edges (affordance, robot path) join places at most this x d_n apart
     detour_factor: float = 1.5  # path length <= factor x straight-line distance
+    # pose stream (topo_spn.mapping.thinning): map a pose this far (straight line) from the last mapped one
+    min_update_distance: float = 0.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -63,7 +65,7 @@ class MapperConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"MapperConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("d_min", "robot_radius"):
+        for name in ("d_min", "robot_radius", "min_update_distance"):
             if getattr(self, name) < 0:
                 raise ValueError(f"MapperConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.free_fraction <= 1:

@@ -22,6 +22,7 @@ from topo_spn.data.sequence import Room, Sequence
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.mapping.labelling import label_places_from_rooms
 from topo_spn.mapping.mapper import TopologicalMapper
+from topo_spn.mapping.thinning import thin_path as thin_path  # the drivers' thinning rule, beside the measures
 
 
 def positions(topo_map: TopoMap) -> np.ndarray:
@@ -172,19 +173,6 @@ def robot_path(grid: OccupancyGrid, waypoints: np.ndarray, step: float) -> np.nd
         clear = inside.all() and not (grid.data[row, col] == OCCUPIED).any()
         out.append(a + t[:, None] * (b - a) if clear else b[None])
     return np.vstack(out)
-
-
-def thin_path(path: np.ndarray, min_step: float) -> np.ndarray:
-    """The positions [T, 2] of a dense pose stream at least ``min_step`` apart (as a node
-    that maps only when the robot moved), first and last kept."""
-    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    keep = [0]
-    for i in range(1, len(path)):
-        if np.hypot(*(path[i] - path[keep[-1]])) >= min_step:
-            keep.append(i)
-    if keep[-1] != len(path) - 1:
-        keep.append(len(path) - 1)
-    return path[keep]
 
 
 def map_sequence(

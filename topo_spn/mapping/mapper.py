@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topo_spn.data.grid import FREE, OCCUPIED, OCCUPIED_THRESHOLD, GridError, OccupancyGrid
+from topo_spn.data.grid import FREE, OCCUPIED, GridError, OccupancyGrid, grid_from_row_major
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.mapping.changes import ChangeLog, MapUpdate, copy_place
 from topo_spn.mapping.config import MapperConfig
@@ -124,24 +124,14 @@ def grid_from_flat(
     origin_y: float,
     limits: InputLimits | None = None,
 ) -> OccupancyGrid:
-    """An :class:`OccupancyGrid` from row-major data as nav_msgs/OccupancyGrid carries it,
-    within ``limits``; at most 3 bytes of temporaries per cell (int8 in, int8 out)."""
+    """The mapper's grid of row-major nav_msgs/OccupancyGrid data: checked against
+    ``limits`` before anything is allocated, then thresholded by the one rule of
+    :func:`topo_spn.data.grid.grid_from_row_major`; any problem is a :class:`MapperInputError`."""
     limits = limits or InputLimits()
-    if width <= 0 or height <= 0:
-        raise MapperInputError(f"grid has no cells ({width} x {height})")
     if (problem := limits.grid_problem(width, height, resolution, origin_x, origin_y)) is not None:
         raise MapperInputError(problem)
-    array = np.asarray(data)
-    if array.size != width * height:
-        raise MapperInputError(f"grid data has {array.size} values for {width} x {height} = {width * height} cells")
-    if array.size and (array.min() < -1 or array.max() > 100):
-        raise MapperInputError("grid values must be -1 (unknown) or 0..100")
     try:
-        values = array.reshape(height, width)
-        cells = np.zeros((height, width), dtype=np.int8)
-        cells[values < 0] = -1
-        cells[values >= OCCUPIED_THRESHOLD] = OCCUPIED  # nav_msgs 1..99: occupancy probabilities
-        return OccupancyGrid(cells, float(resolution), float(origin_x), float(origin_y))
+        return grid_from_row_major(data, width, height, resolution, origin_x, origin_y, thresholded=True)
     except GridError as exc:
         raise MapperInputError(str(exc)) from exc
 

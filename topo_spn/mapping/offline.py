@@ -7,37 +7,22 @@ its placeholders. Places are labelled from the sequence's room annotations.
 
 from __future__ import annotations
 
-import numpy as np
-
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.categories import RAW_LABELS
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.mapping.config import MapperConfig
 from topo_spn.mapping.labelling import label_places_from_rooms
 from topo_spn.mapping.mapper import TopologicalMapper
+from topo_spn.mapping.thinning import thin_path
 
 
-def tour_positions(poses: np.ndarray, step: float) -> np.ndarray:
-    """Positions [T, 2] of the poses, thinned to about one every ``step`` metres (the last kept)."""
-    xy = np.asarray(poses, dtype=np.float64)[:, 1:3]
-    if len(xy) == 0:
-        return xy
-    kept, travelled = [0], 0.0
-    for i in range(1, len(xy)):
-        travelled += float(np.hypot(*(xy[i] - xy[i - 1])))
-        if travelled >= step:
-            kept.append(i)
-            travelled = 0.0
-    if kept[-1] != len(xy) - 1:
-        kept.append(len(xy) - 1)
-    return xy[kept]
-
-
-def map_sequence_offline(sequence: Sequence, config: MapperConfig | None = None, step: float = 0.5) -> TopoMap:
-    """The mapper's map of ``sequence`` (poses thinned to ``step`` m), every place and
-    placeholder labelled with the raw category of the room it lies in."""
+def map_sequence_offline(sequence: Sequence, config: MapperConfig | None = None) -> TopoMap:
+    """The mapper's map of ``sequence`` (at the poses :func:`thin_path` keeps at
+    ``config.min_update_distance``), every place and placeholder labelled with the raw
+    category of the room it lies in."""
+    config = config or MapperConfig()
     mapper = TopologicalMapper(RAW_LABELS, config)
-    for position in tour_positions(sequence.poses, step):
+    for position in thin_path(sequence.poses[:, 1:3], config.min_update_distance):
         mapper.update(sequence.grid, position)
     topo_map = mapper.topo_map
     for place_id, raw in label_places_from_rooms(topo_map, sequence.rooms).items():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from topo_spn.graph.swap import swap_labels as swap_labels  # the novelty task, with the other tasks
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.map_evidence import label_evidence
 from topo_spn.models.place_grid_projection import GridSpec
@@ -58,16 +59,6 @@ def hide_categories(topo_map: TopoMap, hidden: np.ndarray) -> TopoMap:
         if hide:
             query.set_category(place.id, None)
     return query
-
-
-def swap_labels(topo_map: TopoMap, a: str, b: str) -> TopoMap:
-    """A copy of the map with classes ``a`` and ``b`` exchanged on every place."""
-    swapped = topo_map.copy()
-    exchange = {a: b, b: a}
-    for place in list(swapped.places.values()):
-        if place.category in exchange:
-            swapped.set_category(place.id, exchange[place.category])
-    return swapped
 
 
 def accuracy(predicted: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> float:

@@ -50,7 +50,7 @@ from topo_spn.ros.guard import answering, guarded
 from topo_spn.ros.managed import AUTOSTART, ManagedNode
 from topo_spn.ros.markers import map_markers
 from topo_spn.ros.parameters import ParamSpec, declare
-from topo_spn.ros.qos import LATCHED
+from topo_spn.ros.qos import LATCHED, STREAM
 from topo_spn.ros.spinning import spin_nodes
 
 WORKER_JOIN_TIMEOUT_S = 10.0
@@ -112,9 +112,9 @@ class SpnInferenceNode(ManagedNode):
         transition: the node runs and says why, as at start-up without lifecycle."""
         p = self.params
         self.semantic_pub = self.create_lifecycle_publisher(SemanticMap, p["semantic_map_topic"], LATCHED)
-        self.novelty_pub = self.create_lifecycle_publisher(Float64, p["novelty_topic"], 10)
+        self.novelty_pub = self.create_lifecycle_publisher(Float64, p["novelty_topic"], STREAM)
         self.marker_pub = self.create_lifecycle_publisher(MarkerArray, p["markers_topic"], LATCHED)
-        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self._load_model(p["model_path"], p["method"])
         self._subscription = self.create_subscription(TopologicalMap, p["topo_map_topic"], self._on_map, LATCHED)
         self._timer = self.create_timer(p["diagnostics_period"], self._publish_diagnostics)

@@ -1,9 +1,9 @@
 """What ``ros2 topic list -t`` / ``ros2 topic echo`` do, with plain rclpy.
 
 ros2cli and rosidl_runtime_py are not on PyPI, so the pip-only install needs its own:
-message classes from type names, messages as plain dicts (for YAML), and a subscription
-QoS adapted to the publishers so latched topics are received and volatile ones are not
-refused as incompatible.
+message classes from type names, messages as plain dicts (for YAML), topic discovery,
+and an echo whose subscription QoS is adapted to the publishers
+(:func:`~topo_spn.ros.qos.qos_matching_publishers`).
 """
 
 from __future__ import annotations
@@ -11,11 +11,15 @@ from __future__ import annotations
 import array
 import importlib
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from topo_spn.ros.qos import qos_matching_publishers
+from topo_spn.ros.spinning import spin_for
 
 
 class IntrospectionError(RuntimeError):
@@ -51,11 +55,6 @@ def message_to_dict(msg: Any) -> Any:
     return msg
 
 
-def topic_names_and_types(node: Node) -> list[tuple[str, list[str]]]:
-    """All topics the ROS graph knows, sorted, with their type names."""
-    return sorted(node.get_topic_names_and_types())
-
-
 def wait_for_topic(node: Node, topic: str, timeout_s: float) -> list[str]:
     """Type names of ``topic`` once a publisher of it is discovered (polling the graph)."""
     deadline = time.monotonic() + timeout_s
@@ -67,13 +66,31 @@ def wait_for_topic(node: Node, topic: str, timeout_s: float) -> list[str]:
     raise IntrospectionError(f"no publisher of {topic} appeared within {timeout_s:.1f} s")
 
 
-def qos_matching_publishers(node: Node, topic: str, depth: int = 10) -> QoSProfile:
-    """Reliable + transient-local only where every publisher offers it (as ros2 topic echo does)."""
-    infos = node.get_publishers_info_by_topic(topic)
-    reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-    latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+def discover_topics(node: Node, wait_s: float) -> list[tuple[str, list[str]]]:
+    """All topics the ROS graph knows after ``wait_s`` of discovery, sorted, with their type
+    names: without a ros2 daemon that remembers the graph, a fresh node knows none yet."""
+    spin_for(node, wait_s, period_s=0.05)
+    return sorted(node.get_topic_names_and_types())
+
+
+def echo(node: Node, topic: str, count: int, timeout_s: float) -> Iterator[Any]:
+    """The next ``count`` messages of ``topic`` (0: until Ctrl-C), each as soon as it arrives.
+
+    Raises :class:`IntrospectionError` when no publisher appears, or (with a ``count``) no
+    next message arrives, within ``timeout_s``; the wait restarts after each message the
+    caller has taken, so a slow consumer does not time the topic out.
+    """
+    topic = node.resolve_topic_name(topic)
+    msg_type = message_class(wait_for_topic(node, topic, timeout_s)[0])
+    received: list[Any] = []
+    node.create_subscription(msg_type, topic, received.append, qos_matching_publishers(node, topic))
+    given = 0
+    deadline = time.monotonic() + timeout_s
+    while count == 0 or given < count:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        while received and (count == 0 or given < count):
+            yield received.pop(0)
+            given += 1
+            deadline = time.monotonic() + timeout_s
+        if count and time.monotonic() > deadline:
+            raise IntrospectionError(f"no message on {topic} within {timeout_s:.1f} s")

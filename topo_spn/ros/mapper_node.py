@@ -141,7 +141,7 @@ class TopoMapperNode(ManagedNode):
             return f"classifier_model_path: {exc}"
         self.map_pub = self.create_lifecycle_publisher(TopologicalMap, p["topo_map_topic"], LATCHED)
         self.marker_pub = self.create_lifecycle_publisher(MarkerArray, p["markers_topic"], LATCHED)
-        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_pub = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self._inputs = [
             self.create_subscription(OccupancyGridMsg, p["map_topic"], self._on_grid, LATCHED),
             self.create_subscription(PoseWithCovarianceStamped, p["pose_topic"], self._on_pose, STREAM),

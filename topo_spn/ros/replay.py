@@ -13,13 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
 from topo_spn.data.bags import BagError, check_bag
 from topo_spn.data.msg_types import open_typestore
 from topo_spn.ros.introspection import IntrospectionError, message_class
+from topo_spn.ros.qos import is_latched, qos_of_bag_connection
 
 
 @dataclass(frozen=True)
@@ -37,21 +36,6 @@ def _decodes(typestore, raw: bytes, msgtype: str) -> bool:
     except Exception:
         return False
     return True
-
-
-def _qos_of(connection, fallback_depth: int = 10) -> QoSProfile:
-    profiles = list(getattr(connection.ext, "offered_qos_profiles", []) or [])
-    if not profiles or isinstance(profiles, str):
-        return QoSProfile(depth=fallback_depth)
-    offered = profiles[0]
-    latched = offered.durability == QosDurability.TRANSIENT_LOCAL
-    return QoSProfile(
-        depth=max(1, int(offered.depth or fallback_depth)),
-        reliability=ReliabilityPolicy.BEST_EFFORT
-        if offered.reliability == QosReliability.BEST_EFFORT
-        else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
 
 
 class BagReplayer:
@@ -95,7 +79,7 @@ class BagReplayer:
         for conn in connections:
             if conn.topic not in self._publishers:
                 self._publishers[conn.topic] = self.node.create_publisher(
-                    message_class(conn.msgtype), conn.topic, _qos_of(conn)
+                    message_class(conn.msgtype), conn.topic, qos_of_bag_connection(conn)
                 )
         self._wait_for_subscribers(connections, wait_for_subscribers_s)
         count, skipped, first_ns, t_start = 0, 0, None, time.monotonic()
@@ -131,7 +115,7 @@ class BagReplayer:
         return ReplayStats(count, tuple(sorted(self._publishers)), time.monotonic() - t_start, tuple(self._warnings))
 
     def _wait_for_subscribers(self, connections, timeout_s: float) -> None:
-        streams = [c.topic for c in connections if _qos_of(c).durability != DurabilityPolicy.TRANSIENT_LOCAL]
+        streams = [c.topic for c in connections if not is_latched(qos_of_bag_connection(c))]
         deadline = time.monotonic() + timeout_s
         while streams and time.monotonic() < deadline:
             if all(self._publishers[t].get_subscription_count() > 0 for t in streams):
