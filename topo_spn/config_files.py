@@ -7,8 +7,10 @@ import os
 import sys
 from pathlib import Path
 
+from topo_spn.errors import TopoSpnError
 
-class ConfigNotFoundError(FileNotFoundError):
+
+class ConfigNotFoundError(TopoSpnError, FileNotFoundError):
     """A packaged config file is missing (a broken install)."""
 
 

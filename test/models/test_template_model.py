@@ -18,7 +18,7 @@ from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.instance_spn import InstanceSPN
 from topo_spn.models.map_beliefs import MapBP
-from topo_spn.models.map_evidence import labels
+from topo_spn.models.map_evidence import labels, map_evidence
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.template_config import SPNShape, TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
 from topo_spn.models.template_data import mirrored_rows, place_graph
@@ -355,14 +355,15 @@ def test_a_map_grown_by_many_repairs_is_partitioned_afresh_once_its_packing_drif
 def test_novelty_ranks_the_observed_categories_and_marginalises_soft_evidence(model, floors) -> None:
     """The calibration ranks log S / n among maps with observed categories; soft rows (a
     place classifier's likelihoods) put log S on another scale, where every map scored 0.
-    With soft rows the measure is log S of the observed places alone (soft ones
-    marginalised), and NaN when no place has an observed category."""
+    With soft rows beside observed ones the measure is log S of the observed places alone
+    (soft ones marginalised); a map with only soft rows needs a soft calibration."""
     topo_map = floors[4]
     one_hot = model.evidence(topo_map)
     visited = np.nonzero(~np.all(one_hot == 1.0, axis=1))[0]
     soft = np.maximum(one_hot, 0.15)
-    all_soft = model.infer(topo_map, evidence=soft)
-    assert math.isnan(all_soft.novelty) and math.isnan(all_soft.per_place_log_likelihood)
+    all_soft = model.infer(topo_map, evidence=soft)  # this model has no soft calibration: no score
+    assert math.isnan(all_soft.novelty) and model.soft_calibration.reference.size == 0
+    assert all_soft.per_place_log_likelihood == pytest.approx(all_soft.log_likelihood / len(visited), abs=1e-9)
     mixed = one_hot.copy()
     mixed[visited[::2]] = soft[visited[::2]]  # every other visited place soft
     marginalised = one_hot.copy()
@@ -371,3 +372,26 @@ def test_novelty_ranks_the_observed_categories_and_marginalises_soft_evidence(mo
     assert mixed_result.per_place_log_likelihood == pytest.approx(marginalised_result.per_place_log_likelihood, abs=1e-6)
     assert mixed_result.novelty == marginalised_result.novelty == model.calibration.score(mixed_result.per_place_log_likelihood)
     assert model.evidence_log_likelihood(topo_map) == pytest.approx(model.infer(topo_map).per_place_log_likelihood, abs=1e-6)
+
+
+def test_a_soft_calibration_ranks_maps_whose_evidence_is_all_soft(floors, tmp_path) -> None:
+    """Trained with a soft-evidence provider, the model ranks all-soft maps among held-out
+    maps with the provider's evidence: the provider sees each fold's training and held-out
+    maps (disjoint, covering every map once), and the reference survives a file round trip."""
+    calls = []
+
+    def recording(rest, held_out):  # a sharp classifier that never rules a class out
+        calls.append((list(rest), list(held_out)))
+        return [np.maximum(map_evidence(floors[i], floors[i].categories), 0.2) for i in held_out]
+
+    model = TemplateModel.train(floors[:4], FAST, category_set="thesis4", progress=False, soft_evidence=recording)
+    held = sorted(i for _, held_out in calls for i in held_out)
+    assert held == [0, 1, 2, 3] and all(not set(rest) & set(held_out) for rest, held_out in calls)
+    assert model.soft_calibration.reference.size == 4
+    soft = np.maximum(model.evidence(floors[4]), 0.2)
+    result = model.infer(floors[4], evidence=soft)
+    assert result.novelty == model.soft_calibration.score(result.per_place_log_likelihood)
+    assert 0.0 <= result.novelty <= 1.0
+    path = tmp_path / "soft.tspn"
+    model.save(path)
+    np.testing.assert_array_equal(TemplateModel.load(path).soft_calibration.reference, model.soft_calibration.reference)

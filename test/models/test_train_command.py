@@ -76,3 +76,19 @@ def test_a_killed_writers_temporary_file_is_removed_by_the_next_save(tmp_path):
     live.write_bytes(b"in progress")
     remove_stale_temporaries(target)
     assert not stale.exists() and live.exists()
+
+
+def test_classifier_novelty_calibrates_maps_whose_evidence_is_the_classifiers(bags, tmp_path, capsys):
+    """``--classifier-novelty``: one classifier per calibration fold, trained on the other
+    floors' grids, gives each held-out floor a robot's evidence; the model ranks such maps
+    among those, and keeps the labelled calibration as before."""
+    out = tmp_path / "soft.tspn"
+    assert main(["train", str(bags[0].parent), "--classifier-novelty", "--out", str(out), "--no-progress"]) == 0
+    assert "novelty calibration (classifier evidence): per-place log-likelihood of 4 maps" in capsys.readouterr().out
+    model = TemplateModel.load(out)
+    assert model.soft_calibration.reference.size == 4 and model.calibration.reference.size == 4
+    floor = load_category_set("thesis4").apply(generate_floors(1, seed=99)[0].topo_map)
+    soft = model.evidence(floor).clip(min=0.25)  # every visited place soft, none observed
+    result = model.infer(floor, evidence=soft)
+    assert 0.0 <= result.novelty <= 1.0
+    assert result.novelty == model.soft_calibration.score(result.per_place_log_likelihood)

@@ -33,8 +33,9 @@ def test_demo_maps_infers_and_reports(ros_env, tmp_path):
     assert 0.0 <= float(accuracy.group(1)) <= 1.0
     visited = re.search(r"visited places: their own evidence alone ([0-9.]+), with the map \(MPE\) ([0-9.]+) on (\d+) places", text)
     assert visited and int(visited.group(3)) > 0, text  # the classifier labelled them: no /rooms replayed
-    # classifier evidence is soft everywhere: no observed category for the calibrated score
-    assert "novelty: not scored (no place has an observed category" in text, text
+    # classifier evidence only: ranked among held-out floors with a classifier's evidence
+    novelty = re.search(r"novelty of the real floor: ([0-9.]+); with 1PO<->2PO swapped: ([0-9.]+)", text)
+    assert novelty and all(0.0 <= float(v) <= 1.0 for v in novelty.groups()), text
     assert re.search(r"inference latency .*: median [0-9.]+ ms", text)
     assert (out / "semantic_map.png").stat().st_size > 10_000
     assert (out / "recorded" / "metadata.yaml").is_file()
@@ -44,8 +45,8 @@ def test_demo_maps_infers_and_reports(ros_env, tmp_path):
 
 def _check_recorded_beliefs(recorded) -> None:
     """Every recorded SemanticMap answers a recorded TopologicalMap: one belief per place and
-    placeholder, probabilities summing to 1, observed categories kept, novelty NaN (the
-    classifier's evidence is soft: nothing on the calibration's scale)."""
+    placeholder, probabilities summing to 1, observed categories kept, novelty a score (the
+    model's soft calibration ranks the classifier-fed map)."""
     topics = read_topics(recorded, open_typestore(), RECORDED_TOPICS)
     maps = {m.revision: m for m in topics["/topo_map"]}
     answers = [a for a in topics["/semantic_map"] if a.map_revision in maps]
@@ -59,4 +60,4 @@ def _check_recorded_beliefs(recorded) -> None:
         for i, (category, placeholder) in enumerate(zip(topo_map.place_category, topo_map.place_placeholder)):
             if category >= 0 and not placeholder:
                 assert beliefs.most_likely[i] == topo_map.categories[category]
-        assert math.isfinite(answer.log_likelihood) and math.isnan(answer.novelty)
+        assert math.isfinite(answer.log_likelihood) and 0.0 <= answer.novelty <= 1.0

@@ -9,8 +9,9 @@ into calibrated likelihoods P(scan | category), :mod:`.file` stores a trained cl
 No ROS imports: the ROS side hands over arrays (:func:`place_likelihoods`).
 """
 
+from topo_spn.classifier.errors import ClassifierError
 from topo_spn.classifier.file import ClassifierFileError, load_place_classifier, save_place_classifier
-from topo_spn.classifier.model import ClassifierConfig, ClassifierError, PlaceClassifier, place_likelihoods
+from topo_spn.classifier.model import ClassifierConfig, PlaceClassifier, place_likelihoods
 from topo_spn.classifier.samples import PlaceSamples, SampleError, place_samples
 from topo_spn.classifier.scan import RayEnd, Scan, ScanConfig, ScanError, cast_scans, resample_laser_scan
 

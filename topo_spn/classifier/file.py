@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from topo_spn.classifier.errors import ClassifierError
 from topo_spn.classifier.features import FEATURE_NAMES
 from topo_spn.classifier.model import ClassifierConfig, FeatureScaling, PlaceClassifier, build_network
 from topo_spn.spn.io import Archive, read_archive_as, write_archive
@@ -25,7 +26,7 @@ KIND_VERSION = 1
 _NETWORK = "network/"
 
 
-class ClassifierFileError(ValueError):
+class ClassifierFileError(ClassifierError):
     """A place classifier file cannot be used: missing, corrupt, another kind or version,
     inconsistent content or other categories than expected. The message names the file."""
 

@@ -40,6 +40,7 @@ import torch
 from scipy.optimize import minimize_scalar
 from torch import nn
 
+from topo_spn.classifier.errors import ClassifierError
 from topo_spn.classifier.features import FEATURE_NAMES, scan_features
 from topo_spn.classifier.samples import PlaceSamples, SampleError
 from topo_spn.classifier.scan import Scan, ScanConfig, cast_scans
@@ -48,10 +49,6 @@ from topo_spn.data.grid import OccupancyGrid
 ModelKind = Literal["logistic", "mlp"]
 MODEL_KINDS: tuple[ModelKind, ...] = ("logistic", "mlp")
 _TEMPERATURE_BOUNDS = (0.05, 20.0)
-
-
-class ClassifierError(ValueError):
-    """Bad classifier settings, or input the classifier cannot score."""
 
 
 @dataclass(frozen=True)

@@ -17,13 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from topo_spn.classifier.errors import ClassifierError
 from topo_spn.classifier.scan import Scan, ScanConfig, cast_scans
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.categories import CategorySet
 
 
-class SampleError(ValueError):
+class SampleError(ClassifierError):
     """Samples that cannot be used: empty, mismatched or without a class."""
 
 

@@ -22,6 +22,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from topo_spn.classifier.errors import ClassifierError
 from topo_spn.data.grid import OCCUPIED, OCCUPIED_THRESHOLD, OccupancyGrid
 
 # Samples (rays x steps) marched per block: bounds the temporaries (~8 MB per float array)
@@ -31,7 +32,7 @@ _MIN_BLOCK_STEPS, _MAX_BLOCK_STEPS = 16, 512
 _PLACES_PER_CHUNK = 512  # places cast together; more only grows the temporaries
 
 
-class ScanError(ValueError):
+class ScanError(ClassifierError):
     """Bad scan input: positions, laser fields or scan settings."""
 
 

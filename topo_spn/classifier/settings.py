@@ -13,8 +13,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from topo_spn.classifier.model import ClassifierConfig, ClassifierError
-from topo_spn.classifier.scan import ScanError
+from topo_spn.classifier.errors import ClassifierError
+from topo_spn.classifier.model import ClassifierConfig
 from topo_spn.config_files import find_config
 from topo_spn.models.template_config import DataSettings, read_settings_file, settings_sections
 
@@ -34,7 +34,7 @@ class ClassifierSettings:
         data, model = settings_sections(raw, str(path), ClassifierError)
         try:
             return cls(data, ClassifierConfig.from_dict(model))
-        except (ClassifierError, ScanError) as exc:
+        except ClassifierError as exc:  # ScanError (the scan settings) included
             raise ClassifierError(f"{path}: model: {exc}") from None
 
 

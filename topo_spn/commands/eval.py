@@ -58,18 +58,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from topo_spn.data.cold import ColdFormatError
-    from topo_spn.evaluation.data import DEFAULT_DATA_SETTINGS, DataSettingError, data_settings
+    from topo_spn.errors import TopoSpnError
+    from topo_spn.evaluation.data import DEFAULT_DATA_SETTINGS, data_settings
     from topo_spn.evaluation.protocols import PROTOCOLS
     from topo_spn.evaluation.report import format_reports, write_json
-    from topo_spn.evaluation.runner import EvalSettings, EvaluationError, evaluate_data_settings
-    from topo_spn.evaluation.splits import SplitError
-    from topo_spn.graph.categories import CategorySetError
-    from topo_spn.models.template_config import TemplateConfigError, TrainingSettings, default_settings_path
+    from topo_spn.evaluation.runner import EvalSettings, evaluate_data_settings
+    from topo_spn.models.template_config import TrainingSettings, default_settings_path
     from topo_spn.models.place_grid_model import PlaceGridSettings
     from topo_spn.models.place_grid_model import default_settings_path as place_grid_settings_path
-    from topo_spn.models.place_grid_projection import PlaceGridError
-    from topo_spn.models.template_model import TemplateModelError
 
     cold = args.cold or (Path(os.environ[COLD_ENV]) if os.environ.get(COLD_ENV) else None)
     if cold is None:
@@ -93,8 +89,7 @@ def run(args: argparse.Namespace) -> int:
         reports = evaluate_data_settings(
             cold, data, training, settings, progress=not args.no_progress, place_grid=place_grid
         )
-    except (OSError, ColdFormatError, CategorySetError, DataSettingError, TemplateConfigError, TemplateModelError,
-            EvaluationError, SplitError, PlaceGridError) as exc:
+    except (OSError, TopoSpnError) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 1
     print(format_reports(reports))
@@ -108,21 +103,16 @@ def run_classifier(args: argparse.Namespace, cold: Path) -> int:
     """``--classifier``: the classifier-evidence protocol on every ``--data`` setting and ``--groups`` group."""
     import json
 
-    from topo_spn.classifier import ClassifierError
     from topo_spn.classifier.settings import ClassifierSettings
     from topo_spn.classifier.settings import default_settings_path as classifier_settings_path
-    from topo_spn.data.cold import ColdFormatError
+    from topo_spn.errors import TopoSpnError
     from topo_spn.evaluation.classifier_protocol import (
         format_classifier_report,
         load_scanned_maps,
         run_classifier_evaluation,
     )
-    from topo_spn.evaluation.data import DataSettingError, data_settings
-    from topo_spn.evaluation.runner import EvaluationError
-    from topo_spn.evaluation.splits import SplitError
-    from topo_spn.graph.categories import CategorySetError
-    from topo_spn.models.template_config import TemplateConfigError, TrainingSettings, default_settings_path
-    from topo_spn.models.template_model import TemplateModelError
+    from topo_spn.evaluation.data import data_settings
+    from topo_spn.models.template_config import TrainingSettings, default_settings_path
 
     progress = not args.no_progress
     try:
@@ -134,8 +124,7 @@ def run_classifier(args: argparse.Namespace, cold: Path) -> int:
             run_classifier_evaluation(load_scanned_maps(cold, d, progress), training, classifier, _names(args.groups), d, progress)
             for d in data
         ]
-    except (OSError, ColdFormatError, CategorySetError, DataSettingError, TemplateConfigError, TemplateModelError,
-            EvaluationError, SplitError, ClassifierError) as exc:
+    except (OSError, TopoSpnError) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 1
     print("\n\n".join(format_classifier_report(r) for r in reports))

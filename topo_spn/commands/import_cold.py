@@ -54,9 +54,9 @@ SUMMARY_HEADER = f"{'building':<10} {'sequences':>9} {'places/map':>11} {'visite
 
 
 def run(args: argparse.Namespace) -> int:
-    from topo_spn.data.bags import STORAGES, BagError, write_sequence_bag
-    from topo_spn.data.cold import ColdFormatError, iter_cold_sequences
-    from topo_spn.data.grid import GridError
+    from topo_spn.data.bags import STORAGES, write_sequence_bag
+    from topo_spn.data.cold import iter_cold_sequences
+    from topo_spn.errors import TopoSpnError
 
     if args.storage not in STORAGES:
         print(f"import-cold: unknown storage {args.storage!r}; use one of {sorted(STORAGES)}", file=sys.stderr)
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
             summary.places.append(len(seq.topo_map))
             summary.visited.append(sum(not p.placeholder for p in seq.topo_map.places.values()))
             summary.edges.append(seq.topo_map.num_edges)
-    except (ColdFormatError, GridError, BagError) as exc:
+    except TopoSpnError as exc:
         print(f"import-cold: {exc}", file=sys.stderr)
         return 1
     if not summaries:

@@ -28,8 +28,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from topo_spn.data.bags import BagError
-    from topo_spn.ros.introspection import IntrospectionError
+    from topo_spn.errors import TopoSpnError
     from topo_spn.ros.replay import BagReplayer
     from topo_spn.ros.spinning import spin_for, tool_node
 
@@ -42,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"replayed {stats.messages} messages on {', '.join(stats.topics)} in {stats.duration_s:.2f} s", flush=True)
             spin_for(node, None if args.hold < 0 else args.hold)  # late subscribers still get latched data
         return 0
-    except (BagError, IntrospectionError, ValueError) as exc:
+    except (TopoSpnError, ValueError) as exc:
         print(f"topo-spn replay: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

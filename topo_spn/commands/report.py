@@ -36,10 +36,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from topo_spn.config_files import ConfigNotFoundError
-    from topo_spn.data.cold import ColdFormatError
-    from topo_spn.graph.categories import CategorySetError
-    from topo_spn.models.place_grid_model import PlaceGridError, PlaceGridSettings, default_settings_path
+    from topo_spn.errors import TopoSpnError
+    from topo_spn.models.place_grid_model import PlaceGridSettings, default_settings_path
     from topo_spn.report.place_grid_experiment import ExperimentConfig, cross_validate, load_floors
     from topo_spn.report.place_grid_report import write_report
 
@@ -48,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         settings = PlaceGridSettings.from_yaml(args.config or default_settings_path())
         floors = load_floors(args.cold, args.building, settings.data.categories, settings.data.drop_unknown)
-    except (PlaceGridError, CategorySetError, ColdFormatError, ConfigNotFoundError) as exc:
+    except TopoSpnError as exc:
         print(f"report: {exc}", file=sys.stderr)
         return 2
     held_out = args.folds.split(",") if args.folds else list(floors)

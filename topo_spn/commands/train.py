@@ -27,6 +27,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--building", help="with --cold: only this building (a folder of DIR/topomaps, e.g. Stockholm)")
     parser.add_argument("--out", type=Path, required=True, metavar="MODEL", help="model file to write")
     parser.add_argument(
+        "--classifier-novelty",
+        action="store_true",
+        help="template method: also calibrate the novelty of maps whose evidence is a place classifier's"
+        " (one classifier per calibration fold, trained on the sequences' grids)",
+    )
+    parser.add_argument(
         "--method", choices=("template", "place_grid", "place_classifier"), default="template", help="which model to train"
     )
     parser.add_argument(
@@ -64,14 +70,15 @@ def out_problem(out: Path, inputs: list[Path]) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from topo_spn.data.bags import BagError, read_sequence_bag
-    from topo_spn.data.cold import ColdFormatError, find_cold_sequences, load_cold_topo_map
-    from topo_spn.graph.categories import CategorySetError, load_category_set
-    from topo_spn.models.template_config import TemplateConfigError, TrainingSettings, default_settings_path
+    from topo_spn.data.bags import read_sequence_bag
+    from topo_spn.data.cold import find_cold_sequences, iter_cold_sequences, load_cold_topo_map
+    from topo_spn.errors import TopoSpnError
+    from topo_spn.graph.categories import load_category_set
+    from topo_spn.mapping.classifier_evidence import held_out_classifier_evidence
     from topo_spn.models.place_grid_model import PlaceGridModel, PlaceGridSettings
     from topo_spn.models.place_grid_model import default_settings_path as place_grid_settings_path
-    from topo_spn.models.place_grid_projection import PlaceGridError
-    from topo_spn.models.template_model import TemplateModel, TemplateModelError
+    from topo_spn.models.template_config import TrainingSettings, default_settings_path
+    from topo_spn.models.template_model import TemplateModel
 
     place_grid = args.method == "place_grid"
     try:
@@ -90,18 +97,30 @@ def run(args: argparse.Namespace) -> int:
         else:
             settings = TrainingSettings.from_yaml(args.config or default_settings_path())
         category_set = load_category_set(settings.data.categories)
-        raw = [read_sequence_bag(bag).topo_map for bag in bags]
-        if args.cold is not None:
-            raw += [load_cold_topo_map(files) for files in find_cold_sequences(args.cold, args.building)]
+        soft_novelty = args.classifier_novelty and not place_grid
+        if soft_novelty:  # the classifiers need the grids: whole sequences
+            sequences = [read_sequence_bag(bag) for bag in bags]
+            if args.cold is not None:
+                sequences += iter_cold_sequences(args.cold, args.building, progress=not args.no_progress)
+            raw = [sequence.topo_map for sequence in sequences]
+        else:
+            raw = [read_sequence_bag(bag).topo_map for bag in bags]
+            if args.cold is not None:
+                raw += [load_cold_topo_map(files) for files in find_cold_sequences(args.cold, args.building)]
         if not raw:
             print("train: no training maps (give BAGS and/or --cold DIR)", file=sys.stderr)
             return 2
         maps = [category_set.apply(m, drop_unknown=settings.data.drop_unknown) for m in raw]
-        model_class = PlaceGridModel if place_grid else TemplateModel
-        model = model_class.train(maps, settings.model, category_set=category_set.name, progress=not args.no_progress)
+        if place_grid:
+            model = PlaceGridModel.train(maps, settings.model, category_set=category_set.name, progress=not args.no_progress)
+        else:
+            soft_evidence = held_out_classifier_evidence(sequences, maps, category_set) if soft_novelty else None
+            model = TemplateModel.train(
+                maps, settings.model, category_set=category_set.name, progress=not args.no_progress, soft_evidence=soft_evidence
+            )
         args.out.parent.mkdir(parents=True, exist_ok=True)
         model.save(args.out)
-    except (OSError, BagError, ColdFormatError, CategorySetError, TemplateConfigError, TemplateModelError, PlaceGridError) as exc:
+    except (OSError, TopoSpnError) as exc:  # the package's errors, and the classifier's with --classifier-novelty
         print(f"train: {exc}", file=sys.stderr)
         return 1
     places = sum(len(m) for m in maps)
@@ -112,9 +131,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for name, history in model.history.items():
         print(f"  {name:16s} log-likelihood per occurrence {history[0]:9.4f} -> {history[-1]:9.4f}")
-    reference = model.calibration.reference
-    if reference.size:
-        print(f"  novelty calibration: per-place log-likelihood of {reference.size} maps, median {float(reference[reference.size // 2]):.4f}")
+    for label, calibration in (("", model.calibration), (" (classifier evidence)", model.soft_calibration)):
+        reference = calibration.reference
+        if reference.size:
+            print(f"  novelty calibration{label}: per-place log-likelihood of {reference.size} maps, median {float(reference[reference.size // 2]):.4f}")
     print(f"train: wrote {args.out}")
     return 0
 
@@ -125,13 +145,12 @@ def train_place_classifier(args: argparse.Namespace, bags: list[Path]) -> int:
     written with :func:`~topo_spn.classifier.save_place_classifier`."""
     from tqdm.auto import tqdm
 
-    from topo_spn.classifier import (
-        ClassifierError, PlaceClassifier, SampleError, ScanError, place_samples, save_place_classifier,
-    )
+    from topo_spn.classifier import PlaceClassifier, place_samples, save_place_classifier
     from topo_spn.classifier.settings import ClassifierSettings, default_settings_path
-    from topo_spn.data.bags import BagError, read_sequence_bag
-    from topo_spn.data.cold import ColdFormatError, iter_cold_sequences
-    from topo_spn.graph.categories import CategorySetError, load_category_set
+    from topo_spn.data.bags import read_sequence_bag
+    from topo_spn.data.cold import iter_cold_sequences
+    from topo_spn.errors import TopoSpnError
+    from topo_spn.graph.categories import load_category_set
 
     progress = not args.no_progress
     try:
@@ -147,7 +166,7 @@ def train_place_classifier(args: argparse.Namespace, bags: list[Path]) -> int:
         classifier = PlaceClassifier.train(samples, settings.model, category_set=category_set.name)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         save_place_classifier(args.out, classifier)
-    except (OSError, BagError, ColdFormatError, CategorySetError, ClassifierError, SampleError, ScanError) as exc:
+    except (OSError, TopoSpnError) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 1
     counts = " ".join(f"{c} {n}" for c, n in zip(classifier.categories, samples.class_counts().tolist()))

@@ -29,6 +29,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 
 from topo_spn.data import mcap_integrity
 from topo_spn.data.atomic_dir import recover_interrupted, replace_directory
+from topo_spn.data.errors import DataError
 from topo_spn.data import msg_types as mt
 from topo_spn.data.sequence import Sequence
 
@@ -65,7 +66,7 @@ _LATCHED_QOS = Qos(
 _STREAM_QOS = _LATCHED_QOS._replace(depth=10, durability=QosDurability.VOLATILE)
 
 
-class BagError(ValueError):
+class BagError(DataError, ValueError):
     """A bag cannot be written, or is not a readable sequence bag; the message names the path."""
 
 

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from topo_spn.data.errors import DataError
 from topo_spn.data.grid import OccupancyGrid, load_map_server_yaml
 from topo_spn.data.sequence import Room, Sequence
 from topo_spn.graph.categories import RAW_LABELS
@@ -50,7 +51,7 @@ SAME_TIME_STEP = 1e-3  # s between poses whose scans have equal timestamps
 _RAW_LABEL_SET = frozenset(RAW_LABELS)
 
 
-class ColdFormatError(ValueError):
+class ColdFormatError(DataError, ValueError):
     """A COLD file is missing or malformed; the message names the file (and line)."""
 
 

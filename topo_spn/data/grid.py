@@ -21,11 +21,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from topo_spn.data.errors import DataError
+
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
 OCCUPIED_THRESHOLD = 50  # occupancy percent from which a cell is occupied (module docstring)
 
 
-class GridError(ValueError):
+class GridError(DataError, ValueError):
     """An occupancy grid or map file is malformed."""
 
 

@@ -22,13 +22,15 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
+from topo_spn.data.errors import DataError
+
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK, DATA_END = 0x06, 0x0F
 _RECORD = struct.Struct("<BQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")  # message start / end time, uncompressed size, uncompressed CRC
 
 
-class McapIntegrityError(ValueError):
+class McapIntegrityError(DataError, ValueError):
     """A bag file's bytes are damaged or its structure is not MCAP; the message says where."""
 
 

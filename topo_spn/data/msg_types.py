@@ -23,6 +23,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from topo_spn.config_files import REPO_ROOT, install_prefixes
+from topo_spn.data.errors import DataError
 from topo_spn.data.grid import OccupancyGrid, grid_from_row_major
 from topo_spn.data.sequence import Room
 from topo_spn.graph.topo_map import MapArrays, TopoMap, TopoMapError
@@ -39,7 +40,7 @@ ROOM_ANNOTATIONS = f"{MSG_PACKAGE}/msg/RoomAnnotations"
 MAP_FRAME = "map"
 
 
-class MsgTypesError(RuntimeError):
+class MsgTypesError(DataError, RuntimeError):
     """The project's message definitions cannot be found or parsed (a broken install)."""
 
 

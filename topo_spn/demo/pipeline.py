@@ -32,7 +32,9 @@ from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples
 from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.synth import write_floors
 from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, Recording, evaluate
+from topo_spn.errors import TopoSpnError
 from topo_spn.graph.categories import load_category_set
+from topo_spn.mapping.classifier_evidence import held_out_classifier_evidence
 from topo_spn.mapping.figure import draw_mapped_floor
 from topo_spn.mapping.offline import map_sequence_offline
 from topo_spn.models.loading import load_model
@@ -44,7 +46,7 @@ from topo_spn.spn.learning import FitConfig
 LABEL_SOURCES = ("classifier", "rooms")
 
 
-class DemoError(RuntimeError):
+class DemoError(TopoSpnError, RuntimeError):
     """A demo step failed; the message says which and why."""
 
 
@@ -72,17 +74,22 @@ def _say(text: str) -> None:
     print(f"demo: {text}", flush=True)
 
 
-def train_model(bags: list[Path], model_path: Path) -> float:
+def train_model(bags: list[Path], model_path: Path, classifier_novelty: bool) -> float:
     """Train the demo's template model on the mapper's own maps of the floors in ``bags``
-    (mapped offline, labelled from the rooms); returns the seconds it took."""
+    (mapped offline, labelled from the rooms); with ``classifier_novelty`` its novelty is
+    also calibrated for maps whose evidence is a place classifier's (one classifier per
+    calibration fold, see :func:`~topo_spn.mapping.classifier_evidence.held_out_classifier_evidence`).
+    Returns the seconds it took."""
     category_set = load_category_set("thesis4")
-    maps = [category_set.apply(map_sequence_offline(read_sequence_bag(bag))) for bag in bags]
+    sequences = [read_sequence_bag(bag) for bag in bags]
+    maps = [category_set.apply(map_sequence_offline(sequence)) for sequence in sequences]
+    soft_evidence = held_out_classifier_evidence(sequences, maps, category_set) if classifier_novelty else None
     config = TemplateConfig(train_partitions=10, fit=FitConfig(method="soft_em", epochs=20, progress=False))
     start = time.perf_counter()
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # these SPNs are small: one thread is much faster than two
     try:
-        TemplateModel.train(maps, config, category_set="thesis4", progress=False).save(model_path)
+        TemplateModel.train(maps, config, category_set="thesis4", progress=False, soft_evidence=soft_evidence).save(model_path)
     finally:
         torch.set_num_threads(threads)
     return time.perf_counter() - start
@@ -150,7 +157,7 @@ def run_demo(config: DemoConfig) -> DemoReport:
         held_out.poses = held_out.poses[: config.tour_poses]
         held_out_bag = write_sequence_bag(held_out, out / "held_out_tour", overwrite=True)
     model_path = out / "model.tspn"
-    seconds = train_model(train_bags, model_path)
+    seconds = train_model(train_bags, model_path, classifier_novelty=config.labels == "classifier")
     _say(f"mapped and trained a template model on {len(train_bags)} floors in {seconds:.1f} s -> {model_path}")
 
     if config.labels == "classifier":

@@ -32,7 +32,8 @@ from topo_spn.classifier.evaluation import ClassifierScores
 from topo_spn.data.sequence import Sequence as Recording
 from topo_spn.data.cold import iter_cold_sequences
 from topo_spn.evaluation.data import DataSetting, EvalMap
-from topo_spn.evaluation.runner import EvaluationError, in_data_setting
+from topo_spn.evaluation.errors import EvaluationError
+from topo_spn.evaluation.runner import in_data_setting
 from topo_spn.evaluation.splits import Split, make_splits
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.baselines import PairwiseMRF

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from topo_spn.data.cold import find_cold_sequences, load_cold_topo_map, parse_rooms
+from topo_spn.evaluation.errors import EvaluationError
 from topo_spn.graph.categories import CategorySet, load_category_set
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import labels
@@ -89,7 +90,7 @@ def load_cold_eval_maps(
     return maps
 
 
-class DataSettingError(ValueError):
+class DataSettingError(EvaluationError):
     """An unknown data setting."""
 
 

@@ -8,7 +8,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from topo_spn.evaluation.runner import EvaluationError, EvaluationReport
+from topo_spn.evaluation.errors import EvaluationError
+from topo_spn.evaluation.runner import EvaluationReport
 
 
 def _cell(value: float) -> str:

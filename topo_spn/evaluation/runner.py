@@ -14,6 +14,7 @@ from tqdm.auto import tqdm
 
 from topo_spn.evaluation.ceiling import neighbour_set_oracle
 from topo_spn.evaluation.data import DataSetting, EvalMap
+from topo_spn.evaluation.errors import EvaluationError
 from topo_spn.evaluation.methods import BaselineMethod, PlaceMethod, TemplateMethod
 from topo_spn.evaluation.metrics import Accuracy, auroc
 from topo_spn.evaluation.protocols import (
@@ -35,10 +36,6 @@ from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
 from topo_spn.models.place_grid_model import PlaceGridConfig, PlaceGridModel
 from topo_spn.models.template_config import DataSettings, TrainingSettings
 from topo_spn.models.template_model import TemplateModel
-
-
-class EvaluationError(ValueError):
-    """Unknown protocol or unusable settings."""
 
 
 @dataclass(frozen=True)

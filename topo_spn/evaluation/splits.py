@@ -12,11 +12,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from topo_spn.evaluation.data import EvalMap
+from topo_spn.evaluation.errors import EvaluationError
 
 SPLIT_GROUPS = ("cross-building", "floors")
 
 
-class SplitError(ValueError):
+class SplitError(EvaluationError):
     """A split group is unknown or a fold would have no train or no test maps."""
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from topo_spn.config_files import package_config_dirs
+from topo_spn.graph.errors import GraphError
 from topo_spn.graph.topo_map import Place, TopoMap
 
 # The raw label vocabulary of the COLD annotations (all labels its README lists; the
@@ -54,7 +55,7 @@ RAW_LABELS: tuple[str, ...] = (
 UNKNOWN = "UN"
 
 
-class CategorySetError(ValueError):
+class CategorySetError(GraphError, ValueError):
     """A category set file is missing or malformed."""
 
 

@@ -35,7 +35,8 @@ from topo_spn.graph.templates import PAD, LinkedPair, PlaceGraph, Template, Temp
 
 
 class PartitionError(RuntimeError):
-    """A partition does not cover every place exactly once (a bug, never a data problem)."""
+    """A partition does not cover every place exactly once (a bug, never a data problem), so
+    deliberately not a :class:`~topo_spn.errors.TopoSpnError`: commands must not report it as bad input."""
 
 
 @dataclass(frozen=True)

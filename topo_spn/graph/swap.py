@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from topo_spn.graph.topo_map import TopoMap
+from topo_spn.graph.topo_map import Place, TopoMap
 
 
 def swapped(labels: np.ndarray, a: Any, b: Any) -> np.ndarray:
@@ -23,11 +23,15 @@ def swapped(labels: np.ndarray, a: Any, b: Any) -> np.ndarray:
 
 
 def swap_labels(topo_map: TopoMap, a: str, b: str) -> TopoMap:
-    """A copy of the map with categories ``a`` and ``b`` exchanged on every place."""
+    """A copy of the map with categories ``a`` and ``b`` exchanged on every place: in its
+    observed category and in its evidence (a place classifier's likelihoods for ``a`` and
+    ``b`` trade columns), so a map whose only evidence is soft is swapped too."""
     result = topo_map.copy()
-    places = list(result.places.values())
-    names = np.array([p.category for p in places], dtype=object)
-    for place, name in zip(places, swapped(names, a, b)):
-        if name != place.category:
-            result.set_category(place.id, name)
+    columns = np.arange(len(topo_map.categories))
+    columns = swapped(columns, topo_map.category_index(a), topo_map.category_index(b))
+    for place in list(result.places.values()):
+        name = swapped(np.array([place.category], dtype=object), a, b)[0]
+        evidence = None if place.evidence is None else place.evidence[columns]
+        if name != place.category or evidence is not None:
+            result.update_place(Place(place.id, place.x, place.y, place.placeholder, name, evidence))
     return result

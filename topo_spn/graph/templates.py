@@ -29,10 +29,12 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
+from topo_spn.graph.errors import GraphError
+
 PAD = -1  # an empty slot (and an absent neighbour in PlaceGraph.neighbors)
 
 
-class TemplateError(ValueError):
+class TemplateError(GraphError, ValueError):
     """An unknown template name or an invalid template list."""
 
 

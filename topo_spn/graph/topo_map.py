@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from topo_spn.graph.errors import GraphError
 
-class TopoMapError(ValueError):
+
+class TopoMapError(GraphError, ValueError):
     """A change would make the map inconsistent (unknown place, bad category, ...)."""
 
 

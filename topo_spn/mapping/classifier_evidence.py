@@ -14,20 +14,24 @@ short by it would look like a small room.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from topo_spn.classifier.model import PlaceClassifier
+from topo_spn.classifier.model import ClassifierConfig, PlaceClassifier
+from topo_spn.classifier.samples import place_samples
 from topo_spn.classifier.scan import RayEnd, cast_scans
 from topo_spn.data.grid import OccupancyGrid
+from topo_spn.data.sequence import Sequence as MapSequence
+from topo_spn.graph.categories import CategorySet
 from topo_spn.graph.topo_map import Place, TopoMap
+from topo_spn.mapping.errors import MappingError
 
 DEFAULT_MAX_UNKNOWN_SHARE = 0.1
 
 
-class ClassifierEvidenceError(ValueError):
+class ClassifierEvidenceError(MappingError, ValueError):
     """A classifier that cannot give evidence for the map's categories."""
 
 
@@ -80,3 +84,34 @@ class ClassifierEvidence:
                 topo_map.update_place(Place(place.id, place.x, place.y, place.placeholder, place.category, evidence))
                 changed += 1
         return changed
+
+
+def held_out_classifier_evidence(
+    sequences: Sequence[MapSequence],
+    maps: Sequence[TopoMap],
+    category_set: CategorySet,
+    config: ClassifierConfig | None = None,
+    max_unknown_share: float = DEFAULT_MAX_UNKNOWN_SHARE,
+) -> Callable[[Sequence[int], Sequence[int]], list[np.ndarray]]:
+    """Soft evidence for held-out maps as a robot's map would carry it, for calibrating the
+    novelty of classifier-fed maps (``TemplateModel.train(soft_evidence=...)``).
+
+    ``maps[i]`` is the map of ``sequences[i]`` (places on its grid). Called with (training
+    indices, held-out indices), it trains a classifier on the training sequences' labelled
+    places and gives each held-out map its likelihoods, by the mapper's rule (rows of ones
+    where a placeholder sees too much unknown space). Why one classifier per fold: on its
+    own training floors a classifier is more accurate than on a new one, and the reference
+    must read maps as new ones are read."""
+
+    def evidence(rest: Sequence[int], held_out: Sequence[int]) -> list[np.ndarray]:
+        samples = place_samples([sequences[i] for i in rest], category_set, (config or ClassifierConfig()).scan)
+        classifier = PlaceClassifier.train(samples, config or ClassifierConfig(), category_set=category_set.name)
+        rows = []
+        for i in held_out:
+            source = ClassifierEvidence.for_categories(classifier, maps[i].categories, max_unknown_share)
+            arrays = maps[i].arrays()
+            lam = source.evidence(sequences[i].grid, arrays.positions, arrays.placeholder)
+            rows.append(np.where(np.isnan(lam).any(axis=1, keepdims=True), 1.0, lam))
+        return rows
+
+    return evidence

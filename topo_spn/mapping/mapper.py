@@ -50,6 +50,7 @@ from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.mapping.changes import ChangeLog, MapUpdate, copy_place
 from topo_spn.mapping.config import MapperConfig
 from topo_spn.mapping.edges import AffordanceSearch, affordance_ok, relative_neighbourhood_keep, segment_is_clear
+from topo_spn.mapping.errors import MappingError
 from topo_spn.mapping.local_grid import LocalGrid, extract_window
 from topo_spn.mapping.placeholders import candidate_positions, line_of_sight, select_placeholders
 from topo_spn.mapping.potentials import ExistenceField, existence_field
@@ -60,7 +61,7 @@ logger = logging.getLogger(__name__)
 _TILE = 1.0  # m: windows are cut around tiles of this size (see TopologicalMapper._analyse)
 
 
-class MapperInputError(ValueError):
+class MapperInputError(MappingError, ValueError):
     """An input the mapper cannot use; the map is unchanged."""
 
 

@@ -19,10 +19,11 @@ from topo_spn.data.bags import BagError, read_sequence_bag, write_sequence_bag
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.mapping.errors import MappingError
 from topo_spn.mapping.mapper import InputLimits, MapperInputError, TopologicalMapper
 
 
-class SnapshotError(ValueError):
+class SnapshotError(MappingError, ValueError):
     """A snapshot cannot be written, or read into this mapper; the message says why."""
 
 

@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.errors import ModelError
 
 METHODS: tuple[str, ...] = ("template", "place_grid")
 
 
-class ModelLoadError(ValueError):
+class ModelLoadError(ModelError, ValueError):
     """A model file is missing, of another method, or unreadable; the message says which."""
 
 

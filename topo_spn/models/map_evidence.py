@@ -14,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.errors import ModelError
 
 
-class CategoryMismatchError(ValueError):
+class CategoryMismatchError(ModelError, ValueError):
     """A map's category set differs from the model's."""
 
 

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.errors import ModelError
 from topo_spn.models.map_evidence import label_evidence, labels, map_evidence
 
 LATENT = -1
@@ -53,7 +54,7 @@ OUTSIDE = -1
 """Cell index of a place outside the grid window, and place index of an empty cell."""
 
 
-class PlaceGridError(ValueError):
+class PlaceGridError(ModelError, ValueError):
     """A grid specification or a map does not fit the place-grid model."""
 
 

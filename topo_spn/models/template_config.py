@@ -22,6 +22,7 @@ import yaml
 
 from topo_spn.config_files import find_config
 from topo_spn.graph.templates import TemplateError, template_list
+from topo_spn.models.errors import ModelError
 from topo_spn.models.instance_spn import MIXINGS
 from topo_spn.models.map_beliefs import BPSettings
 from topo_spn.spn.learning import FitConfig
@@ -30,7 +31,7 @@ Beliefs = Literal["map", "partitions"]
 BELIEFS: tuple[Beliefs, ...] = ("map", "partitions")
 
 
-class TemplateConfigError(ValueError):
+class TemplateConfigError(ModelError, ValueError):
     """A training settings file or dict is malformed."""
 
 

@@ -2,7 +2,8 @@
 
 Header metadata: categories, category-set name, the full :class:`TemplateConfig`, each
 template SPN's state (config + structure digest) under its template name, the novelty
-calibration and the training history. Tensors: each SPN's parameters as
+calibrations (``soft_calibration`` may be absent: files written before it read as not
+calibrated for soft evidence) and the training history. Tensors: each SPN's parameters as
 ``<template>/<parameter>``. Written atomically (temporary file + rename) by the engine.
 """
 
@@ -13,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from topo_spn.models.errors import ModelError
 from topo_spn.models.novelty import NoveltyCalibration
-from topo_spn.models.template_config import TemplateConfig, TemplateConfigError
+from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel, TemplateModelError
 from topo_spn.spn.io import Archive, read_archive_as, spn_from_state, spn_to_state, write_archive
 
@@ -22,7 +24,7 @@ KIND = "topo_spn.template_model"
 KIND_VERSION = 1
 
 
-class TemplateFileError(ValueError):
+class TemplateFileError(ModelError, ValueError):
     """A template model file cannot be used: missing, corrupt, another kind or version, or
     inconsistent content. The message says which and names the file."""
 
@@ -40,6 +42,7 @@ def save_template_model(path: str | Path, model: TemplateModel) -> None:
         "config": model.config.to_dict(),
         "spns": spns,
         "calibration": model.calibration.reference.tolist(),
+        "soft_calibration": model.soft_calibration.reference.tolist(),
         "history": model.history,
     }
     write_archive(path, Archive(KIND, KIND_VERSION, metadata, tensors))
@@ -66,8 +69,9 @@ def load_template_model(path: str | Path) -> TemplateModel:
             calibration=NoveltyCalibration(np.asarray(meta["calibration"], dtype=np.float64)),
             category_set=str(meta.get("category_set", "")),
             history={str(k): [float(x) for x in v] for k, v in meta.get("history", {}).items()},
+            soft_calibration=NoveltyCalibration(np.asarray(meta.get("soft_calibration", []), dtype=np.float64)),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise TemplateFileError(f"{path}: malformed template model metadata ({type(exc).__name__}: {exc})") from None
-    except (TemplateConfigError, TemplateModelError, ValueError) as exc:  # SPNFormatError is a ValueError
+    except ValueError as exc:  # the config's, the model's and SPNFormatError are ValueErrors
         raise TemplateFileError(f"{path}: inconsistent template model: {exc}") from None

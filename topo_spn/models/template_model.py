@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -34,6 +34,7 @@ from topo_spn.graph.partition import PartitionSet, partition_graph
 from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.models.errors import ModelError
 from topo_spn.models.instance_spn import InstanceSPN, Mixing
 from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import (
@@ -66,7 +67,12 @@ PACKING_DRIFT = 0.05
 FULL_REPARTITION_EVERY = 100
 
 
-class TemplateModelError(ValueError):
+SoftEvidence = Callable[[Sequence[int], Sequence[int]], list[np.ndarray]]
+"""``(training map indices, held-out map indices) -> soft evidence [N, C] of each held-out
+map`` (model category order, ``arrays()`` order; rows of ones where a place has none)."""
+
+
+class TemplateModelError(ModelError, ValueError):
     """Training data or a query the model cannot use (no maps, mixed categories, bad evidence)."""
 
 
@@ -87,17 +93,19 @@ class TemplateInference:
             keep their category). Not necessarily the argmax of the marginals.
         log_likelihood: ``log S(e)``, nats (0 for a map without evidence).
         per_place_log_likelihood: the novelty's measure: ``log S(e) / n`` over the n places
-            with evidence; where some places have soft evidence (a place classifier's),
-            ``log S`` of the observed categories alone over their number, soft rows
-            marginalised (NaN if no place has an observed category). Why: the calibration
-            ranks it among maps with observed categories, and soft rows put ``log S`` on
-            another scale; ranked anyway, every classifier-fed map read 0.000. Neither a
-            single labelling (the MPE: the demo floor -0.61 nats per place against -0.78 to
-            -0.93 for its training floors) nor labellings drawn from ``P(x | evidence)``
-            (-0.70) are on the training maps' scale either; a calibration on maps with the
-            classifier's own evidence would be.
+            with evidence; where some places have soft evidence and others an observed
+            category, ``log S`` of the observed categories alone over their number (soft
+            rows marginalised). Why: ``calibration`` ranks it among maps with observed
+            categories, and soft rows (a place classifier's likelihoods) put ``log S`` on
+            another scale; ranked anyway, every classifier-fed map read 0.000. A map whose
+            evidence is all soft is ranked instead among maps with a classifier's evidence
+            (``soft_calibration``, see :meth:`train`); neither one labelling (the MPE: the
+            demo floor -0.61 nats per place against -0.78 to -0.93 for its training floors)
+            nor labellings drawn from ``P(x | evidence)`` (-0.70) are on the labelled maps'
+            scale.
         novelty: calibrated score in [0, 1] of ``per_place_log_likelihood``, see
-            :mod:`topo_spn.models.novelty` (NaN if no place has an observed category).
+            :mod:`topo_spn.models.novelty`; NaN without evidence, or for soft evidence when
+            the model has no ``soft_calibration``.
         place_novelty: [N] ``-log P(observed category | rest of the map)``, nats; NaN for
             places without an observed category.
         partitions: K of the instance SPN.
@@ -120,7 +128,9 @@ class TemplateInference:
 
 @dataclass
 class TemplateModel:
-    """Template SPNs (one per template name), their categories and the novelty calibration."""
+    """Template SPNs (one per template name), their categories and the novelty calibrations
+    (``calibration`` for maps with observed categories, ``soft_calibration`` for maps whose
+    evidence is all a place classifier's; empty: not calibrated, NaN scores)."""
 
     categories: tuple[str, ...]
     config: TemplateConfig
@@ -128,6 +138,7 @@ class TemplateModel:
     calibration: NoveltyCalibration
     category_set: str = ""
     history: dict[str, list[float]] = field(default_factory=dict)
+    soft_calibration: NoveltyCalibration = field(default_factory=lambda: NoveltyCalibration(np.zeros(0)))
     _weights: dict[str, LogWeights] = field(default_factory=dict, init=False, repr=False)
     _factors: dict[str, TemplateFactor] = field(default_factory=dict, init=False, repr=False)
     _memos: dict[str, PatternMemo] = field(default_factory=dict, init=False, repr=False)
@@ -152,6 +163,7 @@ class TemplateModel:
         config: TemplateConfig | None = None,
         category_set: str = "",
         progress: bool = True,
+        soft_evidence: SoftEvidence | None = None,
     ) -> TemplateModel:
         """Partition every map ``config.train_partitions`` times, gather each template's
         occurrence assignments (with mirrored orders) and fit one SPN per template; then
@@ -159,20 +171,32 @@ class TemplateModel:
         the maps (see :class:`TemplateConfig`). Templates that never occur in the training
         maps are left out of the model (``model.config.templates``).
 
+        ``soft_evidence`` (optional) also calibrates the score for maps whose evidence is a
+        place classifier's (``soft_calibration``): per fold it gives the held-out maps' soft
+        evidence from what the training maps allow (e.g. a classifier trained on their
+        sequences), and the held-out maps' measure under it is the reference.
+
         ``maps`` must share one category tuple (e.g. ``CategorySet.apply`` output).
         """
         config = config or TemplateConfig()
         model = cls._fit(maps, config, category_set, progress)
         folds = config.calibration_folds
+        everything = list(range(len(maps)))
         if folds < 2 or len(maps) < folds:
             model.calibration = model.calibrate(maps, progress=progress)
+            if soft_evidence is not None:
+                model.soft_calibration = model.calibrate(maps, evidence=soft_evidence(everything, everything))
             return model
-        values = []
+        values, soft_values = [], []
         for fold in tqdm(range(folds), desc="novelty calibration (cross-fitted)", unit="fold", disable=not progress):
-            held_out = [m for i, m in enumerate(maps) if i % folds == fold]
-            rest = [m for i, m in enumerate(maps) if i % folds != fold]
-            values.extend(cls._fit(rest, config, category_set, False).calibrate(held_out).reference)
+            held_out = [i for i in everything if i % folds == fold]
+            rest = [i for i in everything if i % folds != fold]
+            fitted = cls._fit([maps[i] for i in rest], config, category_set, False)
+            values.extend(fitted.calibrate([maps[i] for i in held_out]).reference)
+            if soft_evidence is not None:
+                soft_values.extend(fitted.calibrate([maps[i] for i in held_out], evidence=soft_evidence(rest, held_out)).reference)
         model.calibration = NoveltyCalibration(np.array(values))
+        model.soft_calibration = NoveltyCalibration(np.array(soft_values))
         return model
 
     @classmethod
@@ -216,12 +240,15 @@ class TemplateModel:
             spns[template.name] = spn
         return cls(categories, config, spns, NoveltyCalibration(np.zeros(0)), category_set, history)
 
-    def calibrate(self, maps: Sequence[TopoMap], progress: bool = False) -> NoveltyCalibration:
-        """The novelty reference: per-place log-likelihood of each map's evidence (as
-        :meth:`infer` measures it)."""
+    def calibrate(
+        self, maps: Sequence[TopoMap], progress: bool = False, evidence: Sequence[np.ndarray] | None = None
+    ) -> NoveltyCalibration:
+        """The novelty reference: per-place log-likelihood of each map's evidence, or of
+        ``evidence[i]`` for map i (as :meth:`infer` measures it)."""
         values = []
-        for topo_map in tqdm(maps, desc="novelty calibration", unit="map", disable=not progress):
-            value = self.evidence_log_likelihood(topo_map)
+        rows = [None] * len(maps) if evidence is None else list(evidence)
+        for topo_map, lam in tqdm(list(zip(maps, rows)), desc="novelty calibration", unit="map", disable=not progress):
+            value = self.evidence_log_likelihood(topo_map, evidence=lam)
             if math.isfinite(value):
                 values.append(value)
         return NoveltyCalibration(np.array(values))
@@ -294,15 +321,19 @@ class TemplateModel:
         return map_evidence(topo_map, self.categories)
 
     def evidence_log_likelihood(
-        self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = DEFAULT_SEED
+        self,
+        topo_map: TopoMap,
+        partitions: int | None = None,
+        seed: int | None = DEFAULT_SEED,
+        evidence: np.ndarray | None = None,
     ) -> float:
-        """The novelty score's raw measure of the map's own evidence (per-place ``log S``,
-        see ``TemplateInference.per_place_log_likelihood``), computed exactly as
-        :meth:`infer` does, so that calibration and scoring compare like with like."""
-        lam = self.evidence(topo_map)
+        """The novelty score's raw measure of the map's own evidence, or of ``evidence``
+        (per-place ``log S``, see ``TemplateInference.per_place_log_likelihood``), computed
+        exactly as :meth:`infer` does, so that calibration and scoring compare like with like."""
+        lam = self.evidence(topo_map) if evidence is None else _checked_evidence(evidence, len(topo_map), len(self.categories))
         if not informed_places(lam).any():
             return float("nan")
-        return _novelty_measure(self.instance(topo_map, partitions, seed), lam, None)
+        return _novelty_measure(self.instance(topo_map, partitions, seed), lam, None)[0]
 
     # ------------------------------------------------------------------ inference
     def infer(
@@ -348,7 +379,7 @@ class TemplateModel:
             query, mpe = structure.instance.answer(lam_t, "posterior", warm=True)
             marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
         log_likelihood = float(query.log_likelihood[0])
-        per_place = _novelty_measure(structure.instance, lam, log_likelihood)
+        per_place, soft = _novelty_measure(structure.instance, lam, log_likelihood)
         place_novelty = np.where(observed >= 0, query.log_loo_ratio[0].double().numpy(), np.nan)
         return TemplateInference(
             place_ids=ids,
@@ -357,7 +388,7 @@ class TemplateModel:
             mpe=mpe.assignment[0].numpy(),
             log_likelihood=log_likelihood,
             per_place_log_likelihood=per_place,
-            novelty=self.calibration.score(per_place),
+            novelty=(self.soft_calibration if soft else self.calibration).score(per_place),
             place_novelty=place_novelty,
             partitions=k,
         )
@@ -407,25 +438,23 @@ class _Structure:
         return self._map_bp
 
 
-def _novelty_measure(instance: InstanceSPN, lam: np.ndarray, log_s: float | None) -> float:
-    """Per-place ``log S`` of ``lam``'s informed places, or, where some rows are soft, of its
-    observed categories alone (see ``TemplateInference.per_place_log_likelihood``); ``log_s``:
-    ``log S(lam)`` when already known. NaN without an informed (or, with soft rows, an
-    observed) place."""
+def _novelty_measure(instance: InstanceSPN, lam: np.ndarray, log_s: float | None) -> tuple[float, bool]:
+    """The novelty's raw measure of ``lam`` and whether it is the soft-evidence kind (see
+    ``TemplateInference.per_place_log_likelihood``): per-place ``log S`` of the informed
+    places; where some rows are soft and others observed, of the observed categories alone
+    (soft rows marginalised); where every informed row is soft, of the soft rows (ranked
+    among maps with a classifier's evidence). ``log_s``: ``log S(lam)`` when already known."""
     informed, observed = informed_places(lam), observed_categories(lam) >= 0
     soft = informed & ~observed
-    if soft.any():
-        if not observed.any():
-            return math.nan
+    count = int(informed.sum())
+    if soft.any() and observed.any():
         lam = np.where(soft[:, None], 1.0, lam)
         log_s, count = None, int(observed.sum())
-    else:
-        count = int(informed.sum())
     if count == 0:
-        return math.nan
+        return math.nan, False
     if log_s is None:
         log_s = float(instance.log_likelihood(torch.from_numpy(lam).to(torch.float32)[None])[0])
-    return log_s / count
+    return log_s / count, not observed.any()
 
 
 def _density(partitions: PartitionSet) -> float:

@@ -18,12 +18,13 @@ from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 from topo_spn.data.msg_types import topo_map_fields, topo_map_from_msg
 from topo_spn.graph.topo_map import TopoMap, TopoMapError
 from topo_spn.models.loading import Beliefs
+from topo_spn.ros.errors import RosError
 
 # array.array type codes of the messages' numeric array element types
 TYPECODES = {np.dtype(np.float64): "d", np.dtype(np.float32): "f", np.dtype(np.uint32): "I", np.dtype(np.int32): "i", np.dtype(np.uint8): "B"}
 
 
-class MessageError(ValueError):
+class MessageError(RosError, ValueError):
     """A received message cannot be turned into a consistent map."""
 
 

@@ -18,11 +18,12 @@ import numpy as np
 import rclpy
 from rclpy.node import Node
 
+from topo_spn.ros.errors import RosError
 from topo_spn.ros.qos import qos_matching_publishers
 from topo_spn.ros.spinning import spin_for
 
 
-class IntrospectionError(RuntimeError):
+class IntrospectionError(RosError, RuntimeError):
     """A topic or type cannot be found or imported."""
 
 

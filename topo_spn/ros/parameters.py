@@ -17,8 +17,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from topo_spn.ros.errors import RosError
 
-class ParameterValueError(ValueError):
+
+class ParameterValueError(RosError, ValueError):
     """A parameter given at start-up has an invalid value."""
 
 

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from topo_spn.errors import TopoSpnError
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
 
@@ -51,8 +52,9 @@ _DTYPES: dict[torch.dtype, str] = {
 _NUMPY_DTYPES = {name: np.dtype(name) for name in _DTYPES.values()}
 
 
-class SPNFormatError(ValueError):
-    """A model file cannot be used; the subclasses say why."""
+class SPNFormatError(TopoSpnError, ValueError):
+    """A model file cannot be used; the subclasses say why. The base of every error of
+    :mod:`topo_spn.spn` (all are about files), so the engine needs no other."""
 
 
 class SPNCorruptFileError(SPNFormatError):
