@@ -62,6 +62,20 @@ def _publish_until_answered(client, publisher, msg, answers, timeout=30.0):
     return next(a for a in answers if a.map_revision == msg.revision)
 
 
+def _until_novelty(client, publisher, msg, novelty, timeout=20.0):
+    """The novelty topic is a volatile stream: a score published before DDS matched the
+    subscription is gone, so the same map is republished (a new revision) until one arrives."""
+    deadline = time.monotonic() + timeout
+    while not novelty:
+        try:
+            client.spin_until(lambda: len(novelty) > 0, 2.0, "the novelty topic")
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
+            msg.revision += 1
+            publisher.publish(msg)
+
+
 def test_beliefs_of_a_published_map(ros_env, model_path):
     with process_group(ros_env) as group:
         node = _start_node(group, f"model_path:={model_path}")
@@ -73,7 +87,7 @@ def test_beliefs_of_a_published_map(ros_env, model_path):
             topo_map = example_map()
             msg = topo_map_to_msg(topo_map, client.node.get_clock().now().to_msg())
             answer = _publish_until_answered(client, publisher, msg, answers)
-            client.spin_until(lambda: len(novelty) > 0, 10, "the novelty topic")
+            _until_novelty(client, publisher, msg, novelty)
             late = client.collect(SemanticMap, "/semantic_map", LATCHED)
             client.spin_until(lambda: len(late) > 0, 10, "the latched SemanticMap")
         finally:

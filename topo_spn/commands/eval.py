@@ -63,9 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from topo_spn.evaluation.protocols import PROTOCOLS
     from topo_spn.evaluation.report import format_reports, write_json
     from topo_spn.evaluation.runner import EvalSettings, evaluate_data_settings
+    from topo_spn.models.registry import get_method
     from topo_spn.models.template_config import TrainingSettings, default_settings_path
-    from topo_spn.models.place_grid_model import PlaceGridSettings
-    from topo_spn.models.place_grid_model import default_settings_path as place_grid_settings_path
 
     cold = args.cold or (Path(os.environ[COLD_ENV]) if os.environ.get(COLD_ENV) else None)
     if cold is None:
@@ -82,13 +81,12 @@ def run(args: argparse.Namespace) -> int:
             partitions=args.partitions,
             seed=args.seed,
         )
-        place_grid = None
+        extra = {}
         if args.place_grid is not None:
-            path = place_grid_settings_path() if args.place_grid == "default" else Path(args.place_grid)
-            place_grid = PlaceGridSettings.from_yaml(path).model
-        reports = evaluate_data_settings(
-            cold, data, training, settings, progress=not args.no_progress, place_grid=place_grid
-        )
+            place_grid = get_method("place_grid")
+            path = place_grid.default_settings_path() if args.place_grid == "default" else Path(args.place_grid)
+            extra["place_grid"] = place_grid.read_settings(path).model
+        reports = evaluate_data_settings(cold, data, training, settings, progress=not args.no_progress, extra=extra)
     except (OSError, TopoSpnError) as exc:
         print(f"eval: {exc}", file=sys.stderr)
         return 1

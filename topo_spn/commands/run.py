@@ -13,6 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from topo_spn.models.registry import method_names
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -23,7 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "parameters are prefixed with the node name).",
     )
     parser.add_argument("--model", help="model file for spn_inference (sets its model_path)")
-    parser.add_argument("--method", choices=("template", "place_grid"), help="spn_inference method")
+    parser.add_argument("--method", choices=method_names(), help="spn_inference method")
     parser.add_argument(
         "--namespace", default="",
         help="namespace of both nodes and their topics, e.g. robot1 (one process per robot on one network)",

@@ -15,6 +15,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from topo_spn.models.registry import method_names
+
+PLACE_CLASSIFIER = "place_classifier"  # trained here, not registered: the classifier is no inference model
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -33,7 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         " (one classifier per calibration fold, trained on the sequences' grids)",
     )
     parser.add_argument(
-        "--method", choices=("template", "place_grid", "place_classifier"), default="template", help="which model to train"
+        "--method", choices=(*method_names(), PLACE_CLASSIFIER), default="template", help="which model to train"
     )
     parser.add_argument(
         "--config", type=Path, metavar="YAML",
@@ -74,13 +78,8 @@ def run(args: argparse.Namespace) -> int:
     from topo_spn.data.cold import find_cold_sequences, iter_cold_sequences, load_cold_topo_map
     from topo_spn.errors import TopoSpnError
     from topo_spn.graph.categories import load_category_set
-    from topo_spn.mapping.classifier_evidence import held_out_classifier_evidence
-    from topo_spn.models.place_grid_model import PlaceGridModel, PlaceGridSettings
-    from topo_spn.models.place_grid_model import default_settings_path as place_grid_settings_path
-    from topo_spn.models.template_config import TrainingSettings, default_settings_path
-    from topo_spn.models.template_model import TemplateModel
+    from topo_spn.models.registry import TrainInputs, get_method
 
-    place_grid = args.method == "place_grid"
     try:
         bags = find_bags(args.bags)
     except FileNotFoundError as exc:
@@ -89,15 +88,14 @@ def run(args: argparse.Namespace) -> int:
     if (problem := out_problem(args.out, [*bags, *([args.cold] if args.cold is not None else [])])) is not None:
         print(f"train: {problem}", file=sys.stderr)
         return 2
-    if args.method == "place_classifier":
+    if args.method == PLACE_CLASSIFIER:
         return train_place_classifier(args, bags)
+    method = get_method(args.method)
     try:
-        if place_grid:
-            settings = PlaceGridSettings.from_yaml(args.config or place_grid_settings_path())
-        else:
-            settings = TrainingSettings.from_yaml(args.config or default_settings_path())
+        settings = method.read_settings(args.config or method.default_settings_path())
         category_set = load_category_set(settings.data.categories)
-        soft_novelty = args.classifier_novelty and not place_grid
+        soft_novelty = args.classifier_novelty and method.classifier_novelty
+        sequences = None
         if soft_novelty:  # the classifiers need the grids: whole sequences
             sequences = [read_sequence_bag(bag) for bag in bags]
             if args.cold is not None:
@@ -111,13 +109,7 @@ def run(args: argparse.Namespace) -> int:
             print("train: no training maps (give BAGS and/or --cold DIR)", file=sys.stderr)
             return 2
         maps = [category_set.apply(m, drop_unknown=settings.data.drop_unknown) for m in raw]
-        if place_grid:
-            model = PlaceGridModel.train(maps, settings.model, category_set=category_set.name, progress=not args.no_progress)
-        else:
-            soft_evidence = held_out_classifier_evidence(sequences, maps, category_set) if soft_novelty else None
-            model = TemplateModel.train(
-                maps, settings.model, category_set=category_set.name, progress=not args.no_progress, soft_evidence=soft_evidence
-            )
+        model = method.train(TrainInputs(maps, category_set, not args.no_progress, sequences), settings.model)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         model.save(args.out)
     except (OSError, TopoSpnError) as exc:  # the package's errors, and the classifier's with --classifier-novelty
@@ -125,16 +117,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     places = sum(len(m) for m in maps)
     print(f"train: {args.method} model on {len(maps)} maps, {places} places, categories {' '.join(model.categories)}")
-    if place_grid:
-        print(f"  grid SPN log-likelihood per map {model.history[0]:9.4f} -> {model.history[-1]:9.4f}")
-        print(f"train: wrote {args.out}")
-        return 0
-    for name, history in model.history.items():
-        print(f"  {name:16s} log-likelihood per occurrence {history[0]:9.4f} -> {history[-1]:9.4f}")
-    for label, calibration in (("", model.calibration), (" (classifier evidence)", model.soft_calibration)):
-        reference = calibration.reference
-        if reference.size:
-            print(f"  novelty calibration{label}: per-place log-likelihood of {reference.size} maps, median {float(reference[reference.size // 2]):.4f}")
+    for line in method.describe(model):
+        print(line)
     print(f"train: wrote {args.out}")
     return 0
 

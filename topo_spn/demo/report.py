@@ -21,7 +21,7 @@ from topo_spn.graph.categories import CategorySet
 from topo_spn.graph.swap import swap_labels
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.mapping.labelling import label_points
-from topo_spn.models.loading import LoadedModel
+from topo_spn.models.loading import InferenceModel
 
 SEMANTIC_MAP = "topo_spn_msgs/msg/SemanticMap"
 RECORDED_TOPICS = {"/topo_map": TOPOLOGICAL_MAP, "/semantic_map": SEMANTIC_MAP}
@@ -100,7 +100,7 @@ class Recording:
         return topo_map_from_msg(last), semantic_map_from_msg(answer)
 
 
-def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, model: LoadedModel, partitions: int) -> DemoReport:
+def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, model: InferenceModel, partitions: int) -> DemoReport:
     """The report of one demo run from its recording."""
     maps, beliefs = recording.maps, recording.beliefs
     map_time = {msg.revision: t for t, msg in maps}

@@ -2,22 +2,23 @@
 
 ``predict(topo_map, lam[B, N, C]) -> [B, N]`` category indices for a batch of evidence over
 one map's structure, and ``novelty(topo_map, labels[B, N]) -> [B]`` a score of full
-labellings, higher = more novel (only its ranking matters: it feeds AUROC).
+labellings, higher = more novel (only its ranking matters: it feeds AUROC). A registered
+method (:mod:`topo_spn.models.registry`) enters through :func:`registered_methods`, wrapped
+as its registry entry says.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from topo_spn.graph.topo_map import TopoMap
-from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
 from topo_spn.models.instance_spn import Mixing
 from topo_spn.models.map_evidence import label_evidence
-from topo_spn.models.place_grid_model import PlaceGridModel
+from topo_spn.models.registry import TrainInputs, get_method
 from topo_spn.models.template_config import Beliefs
 from topo_spn.models.template_model import DEFAULT_SEED, TemplateModel
 
@@ -34,12 +35,30 @@ class PlaceMethod(Protocol):
     def novelty(self, topo_map: TopoMap, labels: np.ndarray) -> np.ndarray: ...
 
 
+class MarginalModel(Protocol):
+    """The baselines' interface (:mod:`topo_spn.models.baselines`), which the place-grid SPN offers too."""
+
+    @property
+    def name(self) -> str: ...
+
+    def marginals(self, topo_map: TopoMap, lam: np.ndarray) -> np.ndarray: ...
+
+    def novelty(self, topo_map: TopoMap, labels: np.ndarray) -> np.ndarray: ...
+
+
+def registered_methods(name: str, inputs: TrainInputs, config: Any) -> list[PlaceMethod]:
+    """Registered method ``name`` trained on ``inputs`` with its model settings ``config``,
+    wrapped for the evaluation as its registry entry says."""
+    entry = get_method(name)
+    return entry.evaluation(entry.train(inputs, config))
+
+
 @dataclass(frozen=True)
 class BaselineMethod:
     """A model's marginals decoded per place by argmax: the baselines, and the place-grid
     SPN (which offers the same ``marginals`` / ``novelty`` interface)."""
 
-    model: Majority | NeighbourVote | PairwiseMRF | PlaceGridModel
+    model: MarginalModel
 
     novelty_measure: str = "the model's own"
 

@@ -5,9 +5,10 @@ once per data setting (how the COLD maps are given: classes, unknown places, com
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -15,7 +16,7 @@ from tqdm.auto import tqdm
 from topo_spn.evaluation.ceiling import neighbour_set_oracle
 from topo_spn.evaluation.data import DataSetting, EvalMap
 from topo_spn.evaluation.errors import EvaluationError
-from topo_spn.evaluation.methods import BaselineMethod, PlaceMethod, TemplateMethod
+from topo_spn.evaluation.methods import BaselineMethod, PlaceMethod, TemplateMethod, registered_methods
 from topo_spn.evaluation.metrics import Accuracy, auroc
 from topo_spn.evaluation.protocols import (
     GRAPHSPN_LEVELS,
@@ -33,7 +34,8 @@ from topo_spn.evaluation.protocols import (
 from topo_spn.evaluation.splits import Split, make_splits
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
-from topo_spn.models.place_grid_model import PlaceGridConfig, PlaceGridModel
+from topo_spn.models.place_grid_model import PlaceGridConfig
+from topo_spn.models.registry import TrainInputs, get_method
 from topo_spn.models.template_config import DataSettings, TrainingSettings
 from topo_spn.models.template_model import TemplateModel
 
@@ -120,24 +122,25 @@ class EvaluationReport:
 
 
 def train_methods(
-    split: Split, training: TrainingSettings, progress: bool, place_grid: PlaceGridConfig | None = None
+    split: Split, training: TrainingSettings, progress: bool, extra: Mapping[str, Any] | None = None
 ) -> list[PlaceMethod]:
-    """The template model (map-wide BP beliefs, prior-mixed and exact posterior marginals of
-    the instance SPN, MPE), the three baselines and, with ``place_grid``, the place-grid SPN, fitted on ``split.train``."""
+    """The template model as its registry entry wraps it (map-wide BP beliefs, prior-mixed
+    and exact posterior marginals of the instance SPN, MPE), the three baselines and the
+    ``extra`` registered methods (method name -> its model settings), fitted on ``split.train``.
+    The extra methods train without progress bars: the fold's evaluation bar follows."""
     maps = [m.topo_map for m in split.train]
     categories = split.train[0].categories
     # novelty is scored from raw log-likelihoods (AUROC needs only their order): no calibration models
     config = replace(training.model, calibration_folds=0)
     model = TemplateModel.train(maps, config, category_set=training.data.categories, progress=progress)
     methods: list[PlaceMethod] = [
-        TemplateMethod(model, beliefs="map"),
-        TemplateMethod(model, beliefs="partitions", mixing="prior"),
-        TemplateMethod(model, beliefs="partitions", mixing="posterior"),
-        TemplateMethod(model, mpe=True),
+        *get_method("template").evaluation(model),
         *(BaselineMethod(cls.fit(maps, categories)) for cls in (Majority, NeighbourVote, PairwiseMRF)),
     ]
-    if place_grid is not None:
-        methods.append(BaselineMethod(PlaceGridModel.train(maps, place_grid, category_set=training.data.categories)))
+    if extra:
+        inputs = TrainInputs(maps, load_category_set(training.data.categories), progress=False)
+        for name, method_config in extra.items():
+            methods.extend(registered_methods(name, inputs, method_config))
     return methods
 
 
@@ -220,11 +223,15 @@ def run_evaluation(
     progress: bool = True,
     place_grid: PlaceGridConfig | None = None,
     data: DataSetting | None = None,
+    extra: Mapping[str, Any] | None = None,
 ) -> EvaluationReport:
-    """Train and evaluate on every fold of every split group (the place-grid SPN too when
-    ``place_grid`` is given); pool outcomes per group. With ``data`` the maps are in that
-    data setting, which replaces the data section of ``training``; without, they are in
-    ``training.data``'s."""
+    """Train and evaluate on every fold of every split group (the ``extra`` registered
+    methods too: method name -> its model settings; ``place_grid`` is short for
+    ``extra={"place_grid": place_grid}``); pool outcomes per group. With ``data`` the maps
+    are in that data setting, which replaces the data section of ``training``; without,
+    they are in ``training.data``'s."""
+    if place_grid is not None:
+        extra = {**(extra or {}), "place_grid": place_grid}
     if data is not None:
         training = in_data_setting(maps, training, data)
     if settings.partitions is not None:
@@ -236,7 +243,7 @@ def run_evaluation(
     for group in settings.groups:
         pooled = Outcomes()
         for split in make_splits(group, maps):
-            methods = train_methods(split, training, progress, place_grid)
+            methods = train_methods(split, training, progress, extra)
             outcomes = evaluate_fold(split, methods, settings, progress)
             folds[split.name] = outcomes.summary(categories)
             template = next(m for m in methods if isinstance(m, TemplateMethod))
@@ -264,7 +271,8 @@ def evaluate_data_settings(
     training: TrainingSettings,
     settings: EvalSettings,
     progress: bool = True,
-    place_grid: PlaceGridConfig | None = None,
+    extra: Mapping[str, Any] | None = None,
 ) -> list[EvaluationReport]:
-    """One report per data setting, on the COLD maps under ``cold_root`` as it gives them."""
-    return [run_evaluation(d.load(cold_root), training, settings, progress, place_grid, d) for d in data]
+    """One report per data setting, on the COLD maps under ``cold_root`` as it gives them
+    (``extra``: the registered methods to evaluate too, see :func:`run_evaluation`)."""
+    return [run_evaluation(d.load(cold_root), training, settings, progress, data=d, extra=extra) for d in data]

@@ -1,24 +1,28 @@
-"""Load a model file of either method and answer in one shape, for the inference node.
+"""Load a model file of any registered method and answer in one shape, for the inference node.
 
 The template and the place-grid methods return richer, method-specific results
 (:class:`~topo_spn.models.template_model.TemplateInference`,
 :class:`~topo_spn.models.place_grid_model.PlaceGridInference`); a consumer that only wants
-"beliefs per place" — the ROS node, the demo — gets :class:`Beliefs` from
-:class:`LoadedModel` and does not care which method produced them.
+"beliefs per place" — the ROS node, the demo — gets :class:`Beliefs` from an
+:class:`InferenceModel` and does not care which method produced them. Which methods exist,
+and how each one's files are read, is the registry's (:mod:`topo_spn.models.registry`).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.errors import ModelError
+from topo_spn.models.registry import get_method, method_names
 
-METHODS: tuple[str, ...] = ("template", "place_grid")
+METHODS: tuple[str, ...] = method_names()
+"""The built-in methods (the node's ``method`` choices); :func:`load_model` also accepts
+methods registered later."""
 
 
 class ModelLoadError(ModelError, ValueError):
@@ -40,30 +44,47 @@ class Beliefs:
     novelty: float
 
 
-class LoadedModel:
-    """A model of either method behind one ``infer``."""
+class InferenceModel(Protocol):
+    """What the node and the demo need of a loaded model, whatever its method."""
 
-    def __init__(self, model, method: str) -> None:
-        self.model, self.method = model, method
+    @property
+    def method(self) -> str:
+        """The registry name of the model's method (it labels the published maps)."""
+
+    @property
+    def categories(self) -> tuple[str, ...]:
+        """The categories of :attr:`Beliefs.marginals`, in order."""
+
+    def infer(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0) -> Beliefs:
+        """Beliefs of every place; methods without partitions or randomness ignore ``partitions``/``seed``."""
+
+
+LoadedModel = InferenceModel  # the name the inference node imports
+
+
+@dataclass(frozen=True)
+class TrainedModelAdapter:
+    """What every method's :class:`InferenceModel` shares: the trained model it answers
+    with, read from a file by its class's ``load``, and that model's categories. A method
+    sets ``method`` and ``model_class`` and writes ``infer``."""
+
+    model: Any
+    method: ClassVar[str]
+    model_class: ClassVar[Any]
+
+    @classmethod
+    def load(cls, path: Path) -> TrainedModelAdapter:
+        return cls(cls.model_class.load(path))
 
     @property
     def categories(self) -> tuple[str, ...]:
         return tuple(self.model.categories)
 
-    def infer(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0) -> Beliefs:
-        """Beliefs of every place; ``partitions``/``seed`` apply to the template method."""
-        if self.method == "template":
-            r = self.model.infer(topo_map, partitions=partitions, seed=seed)
-            return Beliefs(r.place_ids, r.categories, r.marginals, r.most_likely(), r.place_novelty, r.log_likelihood, r.novelty)
-        r = self.model.infer(topo_map)
-        nan = np.full(len(r.place_ids), math.nan)
-        return Beliefs(r.place_ids, r.categories, r.probabilities, list(r.most_likely), nan, r.log_likelihood, r.novelty)
 
-
-def load_model(path: Path, method: str) -> LoadedModel:
+def load_model(path: Path, method: str) -> InferenceModel:
     """The model at ``path``, which must be a ``method`` model file."""
-    if method not in METHODS:
-        raise ModelLoadError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    if method not in method_names():
+        raise ModelLoadError(f"unknown method {method!r}; use one of {', '.join(method_names())}")
     path = Path(path)
     if not path.exists():
         raise ModelLoadError(f"{path}: no such model file")
@@ -71,12 +92,6 @@ def load_model(path: Path, method: str) -> LoadedModel:
         kind = "a directory" if path.is_dir() else "not a regular file (a device, pipe or socket)"
         raise ModelLoadError(f"{path}: is {kind}, not a model file")
     try:
-        if method == "template":
-            from topo_spn.models.template_model import TemplateModel
-
-            return LoadedModel(TemplateModel.load(path), method)
-        from topo_spn.models.place_grid_model import PlaceGridModel
-
-        return LoadedModel(PlaceGridModel.load(path), method)
+        return get_method(method).load(path)
     except (ValueError, OSError) as exc:  # the file formats' errors are ValueErrors
         raise ModelLoadError(f"{path}: not a usable {method} model: {exc}") from exc
