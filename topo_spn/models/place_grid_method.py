@@ -12,7 +12,7 @@ import numpy as np
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import Beliefs, TrainedModelAdapter
 from topo_spn.models.place_grid_model import PlaceGridConfig, PlaceGridModel, PlaceGridSettings, default_settings_path
-from topo_spn.models.registry import MethodEntry, TrainInputs
+from topo_spn.models.registry import TrainInputs, module_entry
 
 if TYPE_CHECKING:
     from topo_spn.evaluation.methods import PlaceMethod
@@ -49,12 +49,4 @@ def evaluation(model: PlaceGridModel) -> list[PlaceMethod]:
     return [BaselineMethod(model)]
 
 
-ENTRY = MethodEntry(
-    name="place_grid",
-    load=PlaceGridInferenceModel.load,
-    read_settings=PlaceGridSettings.from_yaml,
-    default_settings_path=default_settings_path,
-    train=train,
-    describe=describe,
-    evaluation=evaluation,
-)
+ENTRY = module_entry(__name__, "place_grid", PlaceGridInferenceModel.load, PlaceGridSettings.from_yaml)

@@ -7,12 +7,9 @@ so that they treat every method alike.
 Adding a method is one new module plus one registry line: the module defines its
 :class:`MethodEntry`, and :data:`BUILTIN` names where it lies. For example::
 
-    # topo_spn/models/majority_method.py
-    ENTRY = MethodEntry(
-        name="majority", load=MajorityInference.load, read_settings=MajoritySettings.from_yaml,
-        default_settings_path=lambda: find_config("training/majority.yaml"),
-        train=train_majority, describe=lambda model: [], evaluation=lambda model: [BaselineMethod(model)],
-    )
+    # topo_spn/models/majority_method.py, beside its default_settings_path, train,
+    # describe and evaluation functions
+    ENTRY = module_entry(__name__, "majority", MajorityInference.load, MajoritySettings.from_yaml)
 
     # here, in BUILTIN
     "majority": "topo_spn.models.majority_method:ENTRY",
@@ -97,6 +94,15 @@ class MethodEntry:
     describe: Callable[[Any], list[str]]
     evaluation: Callable[[Any], list[PlaceMethod]]
     classifier_novelty: bool = False
+
+
+def module_entry(module_name: str, name: str, load: Callable[[Path], InferenceModel], read_settings: Callable[[Path], MethodSettings], **options: Any) -> MethodEntry:
+    """The entry of a method module ``module_name`` that defines the conventional functions
+    ``default_settings_path``, ``train``, ``describe`` and ``evaluation`` (see
+    :class:`MethodEntry`): a method declares its entry in one line instead of wiring each."""
+    module = importlib.import_module(module_name)
+    functions = {field: getattr(module, field) for field in ("default_settings_path", "train", "describe", "evaluation")}
+    return MethodEntry(name=name, load=load, read_settings=read_settings, **functions, **options)
 
 
 _registry: dict[str, MethodEntry | str] = dict(BUILTIN)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import Beliefs, TrainedModelAdapter
-from topo_spn.models.registry import MethodEntry, TrainInputs
+from topo_spn.models.registry import TrainInputs, module_entry
 from topo_spn.models.template_config import TemplateConfig, TrainingSettings, default_settings_path
 from topo_spn.models.template_model import TemplateModel
 
@@ -67,13 +67,4 @@ def evaluation(model: TemplateModel) -> list[PlaceMethod]:
     ]
 
 
-ENTRY = MethodEntry(
-    name="template",
-    load=TemplateInferenceModel.load,
-    read_settings=TrainingSettings.from_yaml,
-    default_settings_path=default_settings_path,
-    train=train,
-    describe=describe,
-    evaluation=evaluation,
-    classifier_novelty=True,
-)
+ENTRY = module_entry(__name__, "template", TemplateInferenceModel.load, TrainingSettings.from_yaml, classifier_novelty=True)
