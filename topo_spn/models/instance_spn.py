@@ -190,9 +190,6 @@ class InstanceSPN:
         codes = _place_codes(padded)
         values = []
         for g in self._groups:
-            if g.memo is not None:  # discrete evidence (e.g. the novelty's MPE labelling) is mostly remembered
-                values.append(_evaluate(g, padded, codes, g.index).value)
-                continue
             pat = _dedupe(padded, codes, g.index)
             values.append(g.values(pat.evidence, jacobian=False)[0][pat.inverse])
         return self._totals(values, lam.shape[0], lam)
@@ -323,7 +320,8 @@ class InstanceSPN:
         """Max-product over partitions, then each occurrence of the best one decoded by its
         template SPN's MPE (observed places keep their state)."""
         padded = self._padded(lam)
-        return self._mpe(lam, padded, self._answers(lam, padded, None))
+        codes = _place_codes(padded)
+        return self._mpe(lam, padded, [_evaluate(g, padded, codes, g.index, query=False) for g in self._groups])
 
     @torch.no_grad()
     def _mpe(self, lam: Tensor, padded: Tensor, answers: list[TemplateAnswers]) -> InstanceMPE:
@@ -348,20 +346,21 @@ class _Memory:
     known: tuple[Tensor, ...]
 
 
-def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, mpe: bool = True) -> TemplateAnswers:
-    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g``: each distinct
-    evidence pattern (:func:`_dedupe`) goes through the template SPN once, unless the
-    group's memo already knows it (with ``mpe``, the answer path)."""
+def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:
+    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g`` (values and
+    gradients with ``query``, the MPE with ``mpe``): each distinct evidence pattern
+    (:func:`_dedupe`) goes through the template SPN once, unless the group's memo already
+    knows it (it keeps complete answers: used when both are asked for, the answer path)."""
     pat = _dedupe(padded, codes, index)
-    memo = g.memo if mpe and g.categorical is None else None
+    memo = g.memo if query and mpe and g.categorical is None else None
     if memo is None:
-        return _pattern_answers(g, pat.evidence, mpe).take(pat.inverse)
+        return _pattern_answers(g, pat.evidence, query, mpe).take(pat.inverse)
     keys = memo.codes(pat.evidence)
     found, position = memo.lookup(keys)
     if bool(found.all()):
         return memo.answers.take(position).take(pat.inverse)
     missing = ~found
-    computed = _pattern_answers(g, pat.evidence[missing], mpe)
+    computed = _pattern_answers(g, pat.evidence[missing], query, mpe)
     unique = computed
     if bool(found.any()):
         unique = TemplateAnswers(*(torch.empty((found.shape[0], *f.shape[1:]), dtype=f.dtype) for f in computed.fields()))
@@ -371,9 +370,9 @@ def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, mpe: bool
     return unique.take(pat.inverse)
 
 
-def _pattern_answers(g: _Group, evidence: Tensor, mpe: bool) -> TemplateAnswers:
+def _pattern_answers(g: _Group, evidence: Tensor, query: bool, mpe: bool) -> TemplateAnswers:
     """The template SPN's answers on distinct patterns ``evidence`` [U, |T|, C]."""
-    value, jacobian = g.values(evidence, jacobian=True)
+    value, jacobian = g.values(evidence, jacobian=True) if query else (None, None)
     if not mpe:
         return TemplateAnswers(value, jacobian)
     with torch.no_grad():

@@ -25,10 +25,11 @@ MAX_PATTERNS = 1 << 16  # remembered per template; the memo starts afresh past t
 class TemplateAnswers:
     """A template SPN's answers for a batch of patterns or occurrences (leading shape L):
     ``value`` log S_T [*L], ``jacobian`` d log S_T / d lam [*L, |T|, C] and the thesis
-    MPE's ``mpe_value`` [*L] and ``mpe_state`` [*L, |T|] (None when not asked for)."""
+    MPE's ``mpe_value`` [*L] and ``mpe_state`` [*L, |T|]; None where not asked for (the
+    memo keeps complete answers only)."""
 
-    value: Tensor
-    jacobian: Tensor
+    value: Tensor | None
+    jacobian: Tensor | None
     mpe_value: Tensor | None = None
     mpe_state: Tensor | None = None
 
