@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from topo_spn.graph.sorted_keys import unique_keys_inverse
 from topo_spn.graph.templates import PAD, LinkedPair, PlaceGraph, Template, TemplateError
 
 
@@ -151,7 +152,7 @@ def _best_priority(slots: np.ndarray, priority: np.ndarray, size: int) -> np.nda
         best = np.full(size, -1.0)
         np.maximum.at(best, slots.ravel(), repeated)
         return best[slots]
-    distinct, inverse = np.unique(slots, return_inverse=True)
+    distinct, _, inverse = unique_keys_inverse(slots)
     best = np.full(distinct.size, -1.0)
     np.maximum.at(best, inverse.ravel(), repeated)
     return best[inverse.reshape(slots.shape)]

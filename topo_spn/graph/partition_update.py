@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, greedy_cover
+from topo_spn.graph.sorted_keys import symmetric_difference, unique_keys
 from topo_spn.graph.templates import PAD, PlaceGraph, Template, TemplateError
 
 
@@ -57,7 +58,7 @@ def changed_places(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np
     changed[old[lost].ravel()[old[lost].ravel() >= 0]] = True
     old = np.sort(old[~lost], axis=1)
     edges = np.sort(np.asarray(edges, dtype=np.int64).reshape(-1, 2), axis=1)
-    moved = np.setxor1d(old[:, 0] * (n + 1) + old[:, 1], edges[:, 0] * (n + 1) + edges[:, 1])
+    moved = symmetric_difference(old[:, 0] * (n + 1) + old[:, 1], edges[:, 0] * (n + 1) + edges[:, 1])
     changed[moved // (n + 1)] = True
     changed[moved % (n + 1)] = True
     return changed
@@ -85,19 +86,29 @@ def update_partitions(
     for _ in range(grow):
         neighbours = graph.neighbors[region]
         region[neighbours[neighbours >= 0]] = True
-    region = np.append(region, False)  # index n: PAD
-    available = np.ones((k, n), dtype=bool)
+    new_of_old = np.asarray(new_of_old, dtype=np.int64)
+    # in the previous numbering, with one more entry that PAD slots (-1) read: does a place
+    # dissolve its occurrences (in the region, or removed), and its new index
+    dissolving = np.append(np.where(new_of_old >= 0, region[np.maximum(new_of_old, 0)], True), False)
+    renumbered = np.append(new_of_old, PAD)
+    # what the kept occurrences leave free: new places in every partition, and the
+    # surviving places of the dissolved occurrences (no pass over K x N to find them)
+    is_new = np.ones(n, dtype=bool)
+    is_new[new_of_old[new_of_old >= 0]] = False
+    freed_keys = [(np.arange(k)[:, None] * n + np.nonzero(is_new)[0][None]).ravel()]
     kept_groups = []
     for occ in previous.occurrences:
-        places = np.where(occ.places >= 0, new_of_old[np.maximum(occ.places, 0)], PAD)
-        removed = (occ.places >= 0) & (places < 0)
-        keep = ~(removed.any(axis=1) | region[np.where(places >= 0, places, n)].any(axis=1))
-        rows = np.broadcast_to(occ.partition[keep, None], places[keep].shape)
-        filled = places[keep] >= 0
-        available[rows[filled], places[keep][filled]] = False
-        kept_groups.append((np.nonzero(keep)[0], occ.partition[keep], places[keep]))
-    repartitioned = int(available.sum())
-    freed = np.nonzero(available)  # the one pass over K x N: every template then works on these
+        keep = ~dissolving[occ.places].any(axis=1)
+        gone = renumbered[occ.places[~keep]]
+        rows = np.broadcast_to(occ.partition[~keep, None], gone.shape)
+        freed_keys.append(rows[gone >= 0] * n + gone[gone >= 0])
+        index = np.nonzero(keep)[0]
+        kept_groups.append((index, occ.partition[index], renumbered[occ.places[index]]))
+    keys = unique_keys(np.concatenate(freed_keys))  # partition-major, as np.nonzero(available) lists them
+    freed = (keys // max(n, 1), keys % max(n, 1))
+    available = np.zeros((k, n), dtype=bool)
+    available[freed] = True
+    repartitioned = int(keys.size)
     found = [greedy_cover(graph, t, available, rng, freed) for t in templates]
     occurrences, kept = [], []
     for template, (old_index, part, places), (new_part, new_places) in zip(templates, kept_groups, found):

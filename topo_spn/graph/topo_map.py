@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from topo_spn.graph.errors import GraphError
+from topo_spn.graph.sorted_keys import unique_keys_inverse
 
 
 class TopoMapError(GraphError, ValueError):
@@ -328,7 +329,7 @@ class TopoMap:
         # in the order that place's edges were first added; each with its last cost
         low = np.where(edge_ids[:, 0] < edge_ids[:, 1], index[:, 0], index[:, 1])
         keys = np.minimum(index[:, 0], index[:, 1]) * (n + 1) + np.maximum(index[:, 0], index[:, 1])
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        _, first, inverse = unique_keys_inverse(keys)
         last = np.zeros(first.size, dtype=np.int64)
         np.maximum.at(last, inverse.ravel(), np.arange(keys.size))  # each edge's last occurrence
         order = np.lexsort((first, low[first]))

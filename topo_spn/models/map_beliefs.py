@@ -72,6 +72,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.sorted_keys import unique_keys
 from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.spn.scatter import add_at
 
@@ -391,7 +392,7 @@ def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, stre
     if edges.size == 0 or n == 0:  # templates are connected: no edges, no multi-place occurrences
         return [np.zeros(size) for size in sizes]
     low, high = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
-    keys = np.unique((low * (n + 1) + high)[low != high])
+    keys = unique_keys((low * (n + 1) + high)[low != high])
     edges = np.stack([keys // (n + 1), keys % (n + 1)], axis=1)
     owner = np.empty((k, n + 1), dtype=np.int64)  # global occurrence index of each (partition, place); column n: PAD
     offset = 0
