@@ -163,6 +163,7 @@ class InstanceSPN:
             memo = memos.get(occ.template.name) if memos is not None else None
             groups.append(_Group(group, spn, w, index, partition, region_t, slot, categorical, max_product, memo))
         self._groups = tuple(groups)
+        self._place_region = torch.from_numpy(region_of)
         self._memory: _Memory | None = None
 
     # ------------------------------------------------------------------ values
@@ -224,7 +225,7 @@ class InstanceSPN:
         padded = self._padded(lam)
         codes = _place_codes(padded)
         answers = [_evaluate(g, padded, codes, g.index, mpe=False) for g in self._groups]
-        return self._query(lam, padded, answers, mixing)
+        return self._query(lam, answers, self._jacobian_table(answers, lam.shape[0]), mixing)
 
     def answer(self, lam: Tensor, mixing: Mixing = "posterior", warm: bool = False) -> tuple[InstanceQuery, InstanceMPE]:
         """:meth:`query` and :meth:`mpe` together, sharing the pattern search.
@@ -236,10 +237,18 @@ class InstanceSPN:
         padded = self._padded(lam)
         one_row = lam.shape[0] == 1
         memory = self._memory if warm and one_row else None
-        answers = self._answers(lam, padded, memory)
+        self._memory = None  # its answers are updated in place: not reusable if this query fails
+        answers, fresh = self._answers(lam, padded, memory)
+        if memory is None:
+            table = self._jacobian_table(answers, lam.shape[0])
+        else:
+            table = memory.table
+            for g, a, rows in zip(self._groups, answers, fresh):
+                _write_jacobians(table, g, a.jacobian, rows)
         if one_row:
-            self._memory = _Memory(lam[0].clone(), tuple(answers), tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers))
-        return self._query(lam, padded, answers, mixing), self._mpe(lam, padded, answers)
+            known = tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers)
+            self._memory = _Memory(lam[0].clone(), tuple(answers), known, table)
+        return self._query(lam, answers, table, mixing), self._mpe(lam, padded, answers)
 
     def inherit(self, previous: InstanceSPN, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
         """Take over ``previous``'s last one-row answers for the occurrences this instance
@@ -267,28 +276,34 @@ class InstanceSPN:
         lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
         survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
         lam[survived[survived >= 0]] = memory.lam[survived >= 0]
-        self._memory = _Memory(lam, tuple(answers), tuple(known))
+        # one gather: new places read the old PAD row, which does not matter, since every
+        # (partition, place) pair that no kept occurrence covers belongs to a new one, which
+        # the next warm answer evaluates and writes
+        old_of_new = torch.full((self.num_places + 1,), previous.num_places, dtype=torch.long)
+        old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
+        self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(2, old_of_new))
 
-    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> list[TemplateAnswers]:
+    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], list[Tensor | None]]:
         """Every group's per-occurrence answers; with ``memory`` (one row), only the
         occurrences that are not known or touch a place whose evidence changed are
-        evaluated, the rest copied."""
+        evaluated, and written over the memory's answers in place. Also returns, per group,
+        the rows evaluated (None: all)."""
         codes = _place_codes(padded)
         if memory is None:
-            return [_evaluate(g, padded, codes, g.index) for g in self._groups]
+            return [_evaluate(g, padded, codes, g.index) for g in self._groups], [None] * len(self._groups)
         dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
-        answers = []
+        answers, evaluated = [], []
         for g, old, known in zip(self._groups, memory.answers, memory.known):
-            fresh = ~known | dirty[g.index].any(dim=1)
-            if not bool(fresh.any()):
+            rows = torch.nonzero(~known | dirty[g.index].any(dim=1))[:, 0]
+            evaluated.append(rows)
+            if rows.numel() == 0:
                 answers.append(old)
                 continue
-            new = _evaluate(g, padded, codes, g.index[fresh])
-            rows = torch.nonzero(fresh)[:, 0]
-            answers.append(TemplateAnswers(*(mine.index_copy(1, rows, theirs) for mine, theirs in zip(old.fields(), new.fields()))))
-        return answers
+            new = _evaluate(g, padded, codes, g.index[rows])
+            answers.append(TemplateAnswers(*(mine.index_copy_(1, rows, theirs) for mine, theirs in zip(old.fields(), new.fields()))))
+        return answers, evaluated
 
-    def _query(self, lam: Tensor, padded: Tensor, answers: list[TemplateAnswers], mixing: Mixing) -> InstanceQuery:
+    def _query(self, lam: Tensor, answers: list[TemplateAnswers], table: Tensor, mixing: Mixing) -> InstanceQuery:
         if mixing not in MIXINGS:
             raise ValueError(f"mixing must be one of {MIXINGS}, got {mixing!r}")
         batch = lam.shape[0]
@@ -296,25 +311,33 @@ class InstanceSPN:
         log_value = self._mixture(totals)
         regions = totals.view(batch, self.num_regions, self.num_partitions)
         posterior = torch.softmax(regions, dim=2).flatten(1)  # [B, R * K]: dlogS / dlog(product)
-        jacobians = [a.jacobian for a in answers]
         if mixing == "prior":  # one backward pass for both weightings: the posterior's gives the ratios
-            grad, prior_grad = self._backward(padded, jacobians, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
+            grad, prior_grad = self._backward(table, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
             marginals = lam * prior_grad
         else:
-            (grad,) = self._backward(padded, jacobians, posterior[None])
+            (grad,) = self._backward(table, posterior[None])
             marginals = lam * grad
         marginals = marginals / marginals.sum(dim=2, keepdim=True)  # exact up to rounding
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
-    def _backward(self, padded: Tensor, jacobians: list[Tensor], weights: Tensor) -> Tensor:
+    def _jacobian_table(self, answers: list[TemplateAnswers], batch: int) -> Tensor:
+        """[B, K, N + 1, C]: each place's gradient in its occurrence of each partition (every
+        partition covers every place exactly once; row N: PAD slots)."""
+        c = answers[0].jacobian.shape[-1] if answers else 1
+        dtype = answers[0].jacobian.dtype if answers else torch.float32
+        table = torch.zeros(batch, self.num_partitions, self.num_places + 1, c, dtype=dtype)
+        for g, a in zip(self._groups, answers):
+            _write_jacobians(table, g, a.jacobian, None)
+        return table
+
+    def _backward(self, table: Tensor, weights: Tensor) -> Tensor:
         """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
-        sum over occurrences of (its component's weight) x (its gradient [B, n, |T|, C]),
-        scattered to its places: dlogS/dlam when the weights are the posterior."""
-        grad = torch.zeros((weights.shape[0], *padded.shape), dtype=padded.dtype, device=padded.device)
-        for g, jacobian in zip(self._groups, jacobians):
-            contrib = weights[:, :, g.slot][..., None, None] * jacobian  # [W, B, n, |T|, C]
-            add_at(grad, 2, g.index.flatten(), contrib.flatten(2, 3))
-        return grad[:, :, : self.num_places]
+        sum over partitions of (the weight of the place's component) x (its gradient there,
+        ``table`` [B, K, N + 1, C]): dlogS/dlam when the weights are the posterior. One
+        contraction over K, however few occurrences changed since the last query."""
+        w, b = weights.shape[:2]
+        per_place = weights.view(w, b, self.num_regions, self.num_partitions)[:, :, self._place_region]  # [W, B, N, K]
+        return torch.einsum("wbnk,bknc->wbnc", per_place, table[:, :, : self.num_places])
 
     def mpe(self, lam: Tensor) -> InstanceMPE:
         """Max-product over partitions, then each occurrence of the best one decoded by its
@@ -344,6 +367,15 @@ class _Memory:
     lam: Tensor
     answers: tuple[TemplateAnswers, ...]
     known: tuple[Tensor, ...]
+    table: Tensor  # [1, K, N + 1, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+
+
+def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | None) -> None:
+    """Write group ``g``'s occurrence gradients ``jacobian`` [B, n, |T|, C] (of its ``rows``,
+    None: all) into ``table`` [B, K, N + 1, C] at (partition, place) of every slot."""
+    partition, index = (g.partition, g.index) if rows is None else (g.partition[rows], g.index[rows])
+    selected = jacobian if rows is None else jacobian[:, rows]
+    table[:, partition[:, None].expand_as(index), index] = selected
 
 
 def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:

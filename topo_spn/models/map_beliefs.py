@@ -72,7 +72,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
-from topo_spn.graph.sorted_keys import unique_keys
+from topo_spn.models.factor_weights import FactorWeights, factor_weights, updated_factor_weights
 from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.spn.scatter import add_at
 
@@ -167,15 +167,26 @@ class MapBeliefs:
     iterations: int
 
 
-@dataclass(frozen=True)
-class _Memory:
-    """The last one-row query: its evidence [N, C] (NaN rows: places it did not have) and,
-    per factor group, the messages [n, |T|, C] and whether each occurrence's were computed
-    (``known`` [n]; fully clamped ones are not)."""
+@dataclass
+class _State:
+    """BP's messages for a batch of evidence and what they add up to, kept between queries.
+
+    ``lam`` [B, N, C] the evidence they answer (NaN rows: not seen yet); per factor group the
+    messages ``log_mu`` [B, n, |T|, C], whether each occurrence's were computed (``known``
+    [n]) and are ``counted`` (not every place of it clamped), the ``exponent`` [B, n] each
+    was counted with in ``total`` [B, N + 1, C] (the places' unaries plus every counted
+    message times its exponent; row N: PAD), and ``stale`` [n]: occurrences whose exponent
+    must be recomputed although their places' evidence did not change (their alpha did).
+    Kept up to date in place, so that a query that changes a few places costs those places'
+    factors, not a pass over every occurrence's messages."""
 
     lam: Tensor
-    log_mu: tuple[Tensor, ...]
-    known: tuple[Tensor, ...]
+    log_mu: list[Tensor]
+    known: list[Tensor]
+    counted: list[Tensor]
+    exponent: list[Tensor]
+    stale: list[Tensor]
+    total: Tensor
 
 
 class MapBP:
@@ -183,6 +194,8 @@ class MapBP:
 
     Built once per map structure, like :class:`~topo_spn.models.instance_spn.InstanceSPN`,
     from the same partitions and template SPNs; queries take evidence ``lam`` [B, N, C].
+    ``weights`` (optional): the factors' exponents and unary sums when already known
+    (:meth:`successor` derives them from the previous revision's).
     """
 
     def __init__(
@@ -191,34 +204,46 @@ class MapBP:
         edges: np.ndarray,
         template_factors: Mapping[str, TemplateFactor],
         settings: BPSettings | None = None,
+        weights: FactorWeights | None = None,
     ) -> None:
         self.settings = settings or BPSettings()
+        self.partitions = partitions
+        self.template_factors = template_factors
         self.num_places = n = partitions.num_places
-        k = partitions.num_partitions
-        alphas = _edge_normalised_exponents(partitions, np.asarray(edges, dtype=np.int64).reshape(-1, 2), self.settings.strength)
+        log_qs = [template_factors[occ.template.name].log_slot_marginals for occ in partitions.occurrences]
+        self.weights = factor_weights(partitions, edges, log_qs, self.settings.strength) if weights is None else weights
         num_states = next(iter(template_factors.values())).spn.num_states
         dtype = next(iter(template_factors.values())).spn.dtype
-        log_unary = torch.zeros(n + 1, num_states, dtype=dtype)
         factors = []
-        for group, (occ, alpha) in enumerate(zip(partitions.occurrences, alphas)):
-            if len(occ) == 0:
+        for group, (occ, alpha) in enumerate(zip(partitions.occurrences, self.weights.alphas)):
+            if len(occ) == 0 or occ.template.size == 1:
                 continue
-            factor = template_factors[occ.template.name]
-            log_q = factor.log_slot_marginals
             places = torch.from_numpy(occ.places.copy())
             filled = places >= 0
-            index = torch.where(filled, places, n)
-            contrib = torch.where(filled[..., None], log_q[None].expand(len(occ), -1, -1), torch.zeros((), dtype=dtype))
-            log_unary.index_add_(0, index.flatten(), contrib.flatten(0, 1) / k)
-            if occ.template.size > 1:
-                alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
-                factors.append(_Factors(factor, group, index, filled, alpha_t))
+            alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
+            factors.append(_Factors(template_factors[occ.template.name], group, torch.where(filled, places, n), filled, alpha_t))
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
-        self.log_unary = torch.log(torch.softmax(log_unary[:n], dim=1) * (1 - num_states * floor) + floor)
+        prior = torch.softmax(self.weights.log_unary_sum, dim=1) * (1 - num_states * floor) + floor
+        self.log_unary = torch.log(prior).to(dtype)
         self._factors = tuple(factors)
-        self._memory: _Memory | None = None
+        self._state: _State | None = None
+
+    @classmethod
+    def successor(cls, previous: MapBP, partitions: PartitionSet, edges: np.ndarray, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> MapBP:
+        """The BP of the next revision of ``previous``'s map, partitioned from its partitions
+        (``kept[group]`` [n]: each occurrence's index in ``previous``'s group, -1 if new;
+        ``new_of_old`` maps its places to these, -1 if removed): exponents and unaries
+        updated where the partitions changed (:mod:`topo_spn.models.factor_weights`), and the
+        next warm query starts from ``previous``'s last messages."""
+        log_qs = [previous.template_factors[occ.template.name].log_slot_marginals for occ in partitions.occurrences]
+        update = updated_factor_weights(
+            previous.weights, previous.partitions, partitions, edges, kept, new_of_old, log_qs, previous.settings.strength
+        )
+        bp = cls(partitions, edges, previous.template_factors, previous.settings, update.weights)
+        bp._state = bp._inherited_state(previous, kept, new_of_old, update.recomputed)
+        return bp
 
     def beliefs(self, lam: Tensor, warm: bool = False) -> MapBeliefs:
         """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of
@@ -230,36 +255,12 @@ class MapBP:
         is then exact only for places that are not clamped.
 
         ``warm`` (one batch row): start from the messages of the previous one-row query (or
-        of the previous revision's, see :meth:`inherit`) and update first only the factors
+        of the previous revision's, see :meth:`successor`) and update first only the factors
         that touch a place whose evidence changed, or that are new: an update that changes
         a few places costs the messages it changes, not the whole map's (docs/design.md,
         "Growing maps"). The result agrees with a cold start to about the tolerance.
         """
         return self._propagate(lam, self.settings.iterations, skip_clamped=True, warm=warm)
-
-    def inherit(self, previous: MapBP, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
-        """Take over ``previous``'s last messages for the occurrences this map kept from its
-        partitions (``kept[group]`` [n]: the occurrence's index in ``previous``'s group, -1
-        if new; ``new_of_old`` maps its places to these, -1 if removed), so that the next
-        warm query starts there."""
-        memory = previous._memory
-        if memory is None:
-            return
-        old = {f.group: (mu, known) for f, mu, known in zip(previous._factors, memory.log_mu, memory.known)}
-        log_mu, known = [], []
-        for f in self._factors:
-            mu = torch.zeros(*f.index.shape, memory.lam.shape[1], dtype=self.log_unary.dtype)
-            done = torch.zeros(f.index.shape[0], dtype=torch.bool)
-            if f.group in old:  # rows of new occurrences copy row 0 but are not known
-                rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
-                mu = old[f.group][0].index_select(0, rows.clamp_min(0))
-                done = old[f.group][1][rows.clamp_min(0)] & (rows >= 0)
-            log_mu.append(mu)
-            known.append(done)
-        lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
-        survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
-        lam[survived[survived >= 0]] = memory.lam[survived >= 0]
-        self._memory = _Memory(lam, tuple(log_mu), tuple(known))
 
     def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
         """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
@@ -279,57 +280,53 @@ class MapBP:
         """Message updates until the largest change is below the tolerance (at most
         ``limit``); with ``skip_clamped``, over the factors with a place not clamped in some
         batch row only; templates ``in_turn`` (else all in parallel, every message computed
-        from the previous update's); ``warm``: see :meth:`beliefs`. One-row queries over
-        the skipped factors are remembered for the next warm one."""
+        from the previous update's); ``warm``: see :meth:`beliefs`. The state of one-row
+        queries over the skipped factors is kept for the next warm one."""
         if lam.dim() != 3 or lam.shape[1] != self.num_places:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
         s = self.settings
         batch, n, c = lam.shape
-        with torch.no_grad():
-            log_lam = lam.to(self.log_unary.dtype).log()
-        pad = torch.zeros(batch, 1, c, dtype=log_lam.dtype)
-        log_lam = torch.cat([log_lam, pad], dim=1)  # [B, N + 1, C]; row N: PAD
-        log_unary = torch.cat([self.log_unary.expand(batch, -1, -1), pad], dim=1)
+        lam = lam.to(self.log_unary.dtype)
+        log_lam = torch.cat([lam.log(), torch.zeros(batch, 1, c, dtype=lam.dtype)], dim=1)  # [B, N + 1, C]; row N: PAD
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
         fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
         fixed[n] = True  # PAD slots
-        if skip_clamped:
-            keeps = [~fixed[f.index].all(dim=1) for f in self._factors]
-        else:
-            keeps = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors]
-        factors = [f.subset(keep) for f, keep in zip(self._factors, keeps)]
-        exponents = [f.exponents(clamped, s.clamped_strength) for f in factors]  # [B, n, 1, 1] each
-        log_mu = [torch.zeros(batch, *f.index.shape, c, dtype=log_lam.dtype) for f in factors]
-        active = [torch.ones(f.index.shape[0], dtype=torch.bool) for f in factors]
-        memory = self._memory if warm and batch == 1 else None
-        if memory is not None:
-            dirty = torch.cat([~(lam[0].to(memory.lam.dtype) == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])
-            for i, (f, keep) in enumerate(zip(factors, keeps)):
-                known = memory.known[i][keep]
-                log_mu[i][0] = torch.where(known[:, None, None], memory.log_mu[i][keep], log_mu[i][0])
-                active[i] = ~known | dirty[f.index].any(dim=1)
+        remember = batch == 1 and skip_clamped
+        state = self._state if warm and remember and self._state is not None else self._fresh_state(batch)
+        self._state = None  # updated in place below: not reusable if this query fails
+        dirty = torch.cat([~(lam == state.lam).all(dim=2).all(dim=0), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new
+        active = []
+        for i, f in enumerate(self._factors):
+            rows = torch.nonzero(dirty[f.index].any(dim=1) | state.stale[i])[:, 0]
+            if rows.numel():
+                self._recount(state, i, rows, clamped, fixed, skip_clamped)
+            touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
+            touched[rows] = True
+            active.append(state.counted[i] & (~state.known[i] | touched))
+        total, log_mu = state.total, state.log_mu
         # A message to a slot depends on the other slots only, and only messages to free
         # places matter: a factor with one free place sends it an exact conditional at once.
         free = ~fixed
-        reused = [(free[f.index] & f.filled).sum(dim=1) >= 2 for f in factors]
+        reused: list[Tensor] | None = None
         iterations, damping = 0, 0.0
-        total = _total(log_unary, factors, exponents, log_mu)  # the places' incoming log messages and unaries
         while iterations < limit:
             change = total if in_turn else torch.zeros_like(total)  # what the next template reads
             moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
-            for i, f in enumerate(factors):
+            for i, f in enumerate(self._factors):
                 if not bool(active[i].any()):
                     continue
                 part = f.subset(active[i])
+                exponent = state.exponent[i][:, active[i]][..., None, None]
                 old = log_mu[i][:, active[i]]
-                new = part.messages(total[:, part.index] + log_lam[:, part.index] - exponents[i][:, active[i]] * old)
+                new = part.messages(total[:, part.index] + log_lam[:, part.index] - exponent * old)
                 if damping:
                     new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
                 step = new - old
                 changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
                 log_mu[i][:, active[i]] = new
-                add_at(change, 1, part.index.flatten(), (exponents[i][:, active[i]] * step).flatten(1, 2))
+                state.known[i] |= active[i]
+                add_at(change, 1, part.index.flatten(), (exponent * step).flatten(1, 2))
                 moved[part.index[changed].flatten()] = True
             if not in_turn:
                 total += change
@@ -338,73 +335,97 @@ class MapBP:
             if not bool(moved.any()):
                 break
             # a factor none of whose places moved would send the same messages again
-            active = [moved[f.index].any(dim=1) & again for f, again in zip(factors, reused)]
+            if reused is None:
+                reused = [((free[f.index] & f.filled).sum(dim=1) >= 2) & state.counted[i] for i, f in enumerate(self._factors)]
+            active = [moved[f.index].any(dim=1) & again for f, again in zip(self._factors, reused)]
             if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
                 damping = s.damping
-        if batch == 1 and skip_clamped:
-            self._remember(lam[0], keeps, log_mu)
+        state.lam = lam.clone()
+        if remember:
+            self._state = state
         incoming = total[:, :n]
         log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
         marginals = torch.softmax(log_lam[:, :n] + incoming, dim=2)
         return MapBeliefs(marginals, log_cavity, iterations)
 
-    def _remember(self, lam: Tensor, keeps: list[Tensor], log_mu: list[Tensor]) -> None:
-        """Keep a one-row query's evidence and messages (``log_mu[i]`` [1, kept rows, ...]
-        of the rows ``keeps[i]`` of factor group i) for the next warm query."""
-        full_mu, known = [], []
-        for f, keep, mu in zip(self._factors, keeps, log_mu):
-            full = torch.zeros(*f.index.shape, lam.shape[1], dtype=mu.dtype)
-            full[keep] = mu[0]
-            full_mu.append(full)
-            known.append(keep.clone())
-        self._memory = _Memory(lam.clone(), tuple(full_mu), tuple(known))
+    def _fresh_state(self, batch: int) -> _State:
+        """Nothing computed yet: no messages, every place unseen, the totals the unaries."""
+        c, dtype = self.log_unary.shape[1], self.log_unary.dtype
+        total = torch.cat([self.log_unary, torch.zeros(1, c, dtype=dtype)])[None].repeat(batch, 1, 1)
+        return _State(
+            lam=torch.full((batch, self.num_places, c), torch.nan, dtype=dtype),
+            log_mu=[torch.zeros(batch, *f.index.shape, c, dtype=dtype) for f in self._factors],
+            known=[torch.zeros(f.index.shape[0], dtype=torch.bool) for f in self._factors],
+            counted=[torch.zeros(f.index.shape[0], dtype=torch.bool) for f in self._factors],
+            exponent=[torch.zeros(batch, f.index.shape[0], dtype=dtype) for f in self._factors],
+            stale=[torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors],
+            total=total,
+        )
 
+    def _recount(self, state: _State, i: int, rows: Tensor, clamped: Tensor, fixed: Tensor, skip_clamped: bool) -> None:
+        """Re-weigh group i's occurrences ``rows`` (their places' evidence or their alpha
+        changed): new exponents under ``clamped``, zero for those now skipped (every place
+        fixed), and ``total`` moved by what that changes in their counted messages."""
+        f = self._factors[i]
+        part = f.subset(rows)
+        exponent = part.exponents(clamped, self.settings.clamped_strength)[..., 0, 0]  # [B, r]
+        counted = ~fixed[part.index].all(dim=1) if skip_clamped else torch.ones(rows.shape[0], dtype=torch.bool)
+        exponent = torch.where(counted, exponent, torch.zeros((), dtype=exponent.dtype))
+        delta = (exponent - state.exponent[i][:, rows])[..., None, None] * state.log_mu[i][:, rows]
+        add_at(state.total, 1, part.index.flatten(), delta.flatten(1, 2))
+        state.exponent[i][:, rows] = exponent
+        state.counted[i][rows] = counted
+        state.stale[i][rows] = False
 
-def _total(base: Tensor, factors: list[_Factors], exponents: list[Tensor], log_mu: list[Tensor]) -> Tensor:
-    """[B, N + 1, C] ``base`` plus every incoming log message times its exponent (row N: PAD)."""
-    total = base.clone()
-    for f, alpha, mu in zip(factors, exponents, log_mu):
-        add_at(total, 1, f.index.flatten(), (alpha * mu).flatten(1, 2))
-    return total
+    def _inherited_state(
+        self, previous: MapBP, kept: Sequence[np.ndarray], new_of_old: np.ndarray, recomputed: Sequence[np.ndarray]
+    ) -> _State | None:
+        """``previous``'s last one-row state carried over to this revision: messages, known
+        and counted flags and exponents of the kept occurrences (those whose alpha was
+        recomputed marked stale), and its totals without the dissolved occurrences'
+        messages, with this revision's unaries."""
+        old = previous._state
+        if old is None:
+            return None
+        c, dtype = self.log_unary.shape[1], self.log_unary.dtype
+        renumbered = torch.from_numpy(np.append(np.asarray(new_of_old, dtype=np.int64), -1))
+        renumbered = torch.where(renumbered >= 0, renumbered, self.num_places)  # removed places and PAD: row N
+        old_n = previous.num_places
+        total = torch.zeros(1, self.num_places + 1, c, dtype=dtype)
+        total.index_add_(1, renumbered[:old_n], old.total[:, :old_n] - previous.log_unary[None])
+        state = _State(torch.full((1, self.num_places, c), torch.nan, dtype=dtype), [], [], [], [], [], total)
+        by_group = {f.group: j for j, f in enumerate(previous._factors)}
+        for f in self._factors:
+            j, count = by_group.get(f.group), f.index.shape[0]
+            if j is None:  # a template the previous revision had no occurrence of: all new
+                state.log_mu.append(torch.zeros(1, *f.index.shape, c, dtype=dtype))
+                state.exponent.append(torch.zeros(1, count, dtype=dtype))
+                state.known.append(torch.zeros(count, dtype=torch.bool))
+                state.counted.append(torch.zeros(count, dtype=torch.bool))
+                state.stale.append(torch.ones(count, dtype=torch.bool))
+                continue
+            rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
+            new, source = rows < 0, rows.clamp_min(0)
+            mu = old.log_mu[j].index_select(1, source)
+            mu[:, new] = 0
+            exponent = old.exponent[j].index_select(1, source)
+            exponent[:, new] = 0
+            state.log_mu.append(mu)
+            state.exponent.append(exponent)
+            state.known.append(old.known[j][source] & ~new)
+            state.counted.append(old.counted[j][source] & ~new)
+            state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool)) | new)
+            dissolved = torch.ones(previous._factors[j].index.shape[0], dtype=torch.bool)
+            dissolved[source[~new]] = False
+            gone = previous._factors[j].index[dissolved]
+            contribution = old.exponent[j][:, dissolved][..., None, None] * old.log_mu[j][:, dissolved]
+            add_at(total, 1, renumbered[gone].flatten(), -contribution.flatten(1, 2))
+        total[0, : self.num_places] += self.log_unary
+        total[0, self.num_places] = 0
+        state.lam[0, renumbered[:old_n][renumbered[:old_n] < self.num_places]] = old.lam[0, renumbered[:old_n] < self.num_places]
+        return state
 
 
 def _clamped(lam: Tensor) -> Tensor:
     """[B, N] whether each place's evidence is one-hot (an observed category)."""
     return ((lam == 0) | (lam == 1)).all(dim=2) & (lam.sum(dim=2) == 1)
-
-
-def _edge_normalised_exponents(partitions: PartitionSet, edges: np.ndarray, strength: float) -> list[np.ndarray]:
-    """Per template group, [n] exponent of each occurrence: ``strength`` x the mean over the
-    map edges inside the occurrence of 1 / (the number of occurrences, over all K
-    partitions, that hold that edge).
-
-    Why: an edge lies inside a template in only some partitions (doorway edges, between
-    templates, less often than corridor edges). Weighting each occurrence by how often its
-    edges are covered counts every covered edge about once over the whole product, as the
-    pairwise MRF counts each of its edges once, instead of favouring the often-covered ones.
-
-    An edge is inside an occurrence of partition k when both its ends belong to the same
-    one: with each partition's owner of every place, that is K comparisons per edge (no
-    search over the occurrences' place pairs).
-    """
-    n, k = partitions.num_places, partitions.num_partitions
-    sizes = [len(occ) for occ in partitions.occurrences]
-    if edges.size == 0 or n == 0:  # templates are connected: no edges, no multi-place occurrences
-        return [np.zeros(size) for size in sizes]
-    low, high = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
-    keys = unique_keys((low * (n + 1) + high)[low != high])
-    edges = np.stack([keys // (n + 1), keys % (n + 1)], axis=1)
-    owner = np.empty((k, n + 1), dtype=np.int64)  # global occurrence index of each (partition, place); column n: PAD
-    offset = 0
-    for occ in partitions.occurrences:
-        slots = np.where(occ.places >= 0, occ.places, n)
-        owner[occ.partition[:, None], slots] = offset + np.arange(len(occ))[:, None]
-        offset += len(occ)
-    ends = owner[:, edges[:, 0]]  # [K, E]
-    part, edge = np.nonzero(ends == owner[:, edges[:, 1]])  # edge inside an occurrence of partition part
-    holder = ends[part, edge]
-    coverage = np.bincount(edge, minlength=edges.shape[0])
-    total = np.bincount(holder, weights=1.0 / coverage[edge], minlength=offset)
-    count = np.bincount(holder, minlength=offset)
-    mean = strength * total / np.maximum(count, 1)
-    return list(np.split(mean, np.cumsum(sizes)[:-1]))

@@ -431,9 +431,11 @@ class _Structure:
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
-            self._map_bp = MapBP(self.partitions, self.edges, model._factors, model.config.bp)
             if self.origin is not None and self.origin[0]._map_bp is not None:
-                self._map_bp.inherit(self.origin[0]._map_bp, self.origin[1], self.origin[2])
+                previous, kept, new_of_old = self.origin
+                self._map_bp = MapBP.successor(previous._map_bp, self.partitions, self.edges, kept, new_of_old)
+            else:
+                self._map_bp = MapBP(self.partitions, self.edges, model._factors, model.config.bp)
             self.origin = None
         return self._map_bp
 
