@@ -147,20 +147,15 @@ class InstanceSPN:
             spn = spns[occ.template.name]
             places = torch.from_numpy(occ.places.copy())
             index = torch.where(places >= 0, places, n)  # empty slots read the ones row
-            region = region_of[occ.places[:, 0]]
-            filled = occ.places >= 0
-            if np.any(region_of[np.maximum(occ.places, 0)][filled] != np.broadcast_to(region[:, None], filled.shape)[filled]):
+            slot_regions = np.append(region_of, -1)[occ.places]  # PAD slots (-1) read -1
+            region = slot_regions[:, 0]
+            if np.any((slot_regions != region[:, None]) & (occ.places >= 0)):
                 raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
             w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
             partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
-            categorical = max_product = None
-            if spn.num_vars == 1:
-                with torch.no_grad():
-                    states = torch.eye(spn.num_states, dtype=spn.dtype)[:, None, :]
-                    categorical = spn.log_likelihood(states, w).exp()
-                    max_product = spn.mpe(states, w).log_value
-            slot = region_t * k + partition
             memo = memos.get(occ.template.name) if memos is not None else None
+            categorical, max_product = _one_place_forms(spn, w, memo) if spn.num_vars == 1 else (None, None)
+            slot = region_t * k + partition
             groups.append(_Group(group, spn, w, index, partition, region_t, slot, categorical, max_product, memo))
         self._groups = tuple(groups)
         self._place_region = torch.from_numpy(region_of)
@@ -281,7 +276,7 @@ class InstanceSPN:
         # the next warm answer evaluates and writes
         old_of_new = torch.full((self.num_places + 1,), previous.num_places, dtype=torch.long)
         old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
-        self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(2, old_of_new))
+        self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(1, old_of_new))
 
     def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], list[Tensor | None]]:
         """Every group's per-occurrence answers; with ``memory`` (one row), only the
@@ -321,11 +316,12 @@ class InstanceSPN:
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
     def _jacobian_table(self, answers: list[TemplateAnswers], batch: int) -> Tensor:
-        """[B, K, N + 1, C]: each place's gradient in its occurrence of each partition (every
-        partition covers every place exactly once; row N: PAD slots)."""
+        """[B, N + 1, K, C]: each place's gradient in its occurrence of each partition (every
+        partition covers every place exactly once; row N: PAD slots). Place-major, so that
+        renumbering the places of a map's next revision copies whole rows."""
         c = answers[0].jacobian.shape[-1] if answers else 1
         dtype = answers[0].jacobian.dtype if answers else torch.float32
-        table = torch.zeros(batch, self.num_partitions, self.num_places + 1, c, dtype=dtype)
+        table = torch.zeros(batch, self.num_places + 1, self.num_partitions, c, dtype=dtype)
         for g, a in zip(self._groups, answers):
             _write_jacobians(table, g, a.jacobian, None)
         return table
@@ -333,11 +329,11 @@ class InstanceSPN:
     def _backward(self, table: Tensor, weights: Tensor) -> Tensor:
         """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
         sum over partitions of (the weight of the place's component) x (its gradient there,
-        ``table`` [B, K, N + 1, C]): dlogS/dlam when the weights are the posterior. One
+        ``table`` [B, N + 1, K, C]): dlogS/dlam when the weights are the posterior. One
         contraction over K, however few occurrences changed since the last query."""
         w, b = weights.shape[:2]
         per_place = weights.view(w, b, self.num_regions, self.num_partitions)[:, :, self._place_region]  # [W, B, N, K]
-        return torch.einsum("wbnk,bknc->wbnc", per_place, table[:, :, : self.num_places])
+        return torch.einsum("wbnk,bnkc->wbnc", per_place, table[:, : self.num_places])
 
     def mpe(self, lam: Tensor) -> InstanceMPE:
         """Max-product over partitions, then each occurrence of the best one decoded by its
@@ -367,15 +363,28 @@ class _Memory:
     lam: Tensor
     answers: tuple[TemplateAnswers, ...]
     known: tuple[Tensor, ...]
-    table: Tensor  # [1, K, N + 1, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+    table: Tensor  # [1, N + 1, K, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+
+
+def _one_place_forms(spn: SPN, weights: LogWeights, memo: PatternMemo | None) -> tuple[Tensor, Tensor]:
+    """A one-place template's P(X = c) and log max_y P(X = c, y) [C] (see :class:`_Group`),
+    computed once per model when it has a memo."""
+    if memo is not None and memo.one_place is not None:
+        return memo.one_place
+    with torch.no_grad():
+        states = torch.eye(spn.num_states, dtype=spn.dtype)[:, None, :]
+        forms = spn.log_likelihood(states, weights).exp(), spn.mpe(states, weights).log_value
+    if memo is not None:
+        memo.one_place = forms
+    return forms
 
 
 def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | None) -> None:
     """Write group ``g``'s occurrence gradients ``jacobian`` [B, n, |T|, C] (of its ``rows``,
-    None: all) into ``table`` [B, K, N + 1, C] at (partition, place) of every slot."""
+    None: all) into ``table`` [B, N + 1, K, C] at (place, partition) of every slot."""
     partition, index = (g.partition, g.index) if rows is None else (g.partition[rows], g.index[rows])
     selected = jacobian if rows is None else jacobian[:, rows]
-    table[:, partition[:, None].expand_as(index), index] = selected
+    table[:, index, partition[:, None].expand_as(index)] = selected
 
 
 def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:

@@ -406,17 +406,14 @@ class MapBP:
                 continue
             rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
             new, source = rows < 0, rows.clamp_min(0)
-            mu = old.log_mu[j].index_select(1, source)
-            mu[:, new] = 0
-            exponent = old.exponent[j].index_select(1, source)
-            exponent[:, new] = 0
-            state.log_mu.append(mu)
-            state.exponent.append(exponent)
+            new_rows = torch.nonzero(new)[:, 0]
+            state.log_mu.append(old.log_mu[j].index_select(1, source).index_fill_(1, new_rows, 0))
+            state.exponent.append(old.exponent[j].index_select(1, source).index_fill_(1, new_rows, 0))
             state.known.append(old.known[j][source] & ~new)
             state.counted.append(old.counted[j][source] & ~new)
             state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool)) | new)
             dissolved = torch.ones(previous._factors[j].index.shape[0], dtype=torch.bool)
-            dissolved[source[~new]] = False
+            dissolved[rows[rows >= 0]] = False
             gone = previous._factors[j].index[dissolved]
             contribution = old.exponent[j][:, dissolved][..., None, None] * old.log_mu[j][:, dissolved]
             add_at(total, 1, renumbered[gone].flatten(), -contribution.flatten(1, 2))

@@ -49,6 +49,9 @@ class PatternMemo:
     num_states: int
     keys: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.long))  # sorted
     answers: TemplateAnswers | None = None
+    # a one-place template's closed form (P(X = c) [C], log max_y P(X = c, y) [C]): the
+    # answers on its C one-hot patterns, which every instance SPN of the model needs
+    one_place: tuple[Tensor, Tensor] | None = None
 
     def codes(self, evidence: Tensor) -> Tensor:
         """[U] the key of each pattern [U, |T|, C]; -1 where a slot holds soft evidence."""
