@@ -1,11 +1,15 @@
 """Bounds on the maps a node accepts: what keeps one message from taking a node down.
 
-Partitioning (Algorithm 1, :mod:`topo_spn.graph.partition`) matches templates on a
-neighbour table of places x the largest degree, for all K partitions at once, so its memory
-is K x places x maximum degree. A real building's topological map has a handful of
-neighbours per place (COLD: at most 8, one per 45-degree view), but one hub joined to every
-place of a 2,000-place map (a 24 KB message) asked for 4.3 GB. These limits refuse such a
-map up front, with the reason, before any work; their defaults are far above any building.
+Partitioning (Algorithm 1, :mod:`topo_spn.graph.partition`) works on all K partitions at
+once, so its memory is K x (places + edges), which ``max_places`` and ``max_degree``
+(at most places x max_degree / 2 edges) bound. It used to match
+templates on a neighbour table of places x the largest degree, so one hub joined to every
+place of a 2,000-place map (a 24 KB message) asked for 4.3 GB; the table is now capped
+(hubs keep their complete neighbour lists beside it, :class:`~topo_spn.graph.templates.PlaceGraph`)
+and such a star partitions in about 40 MB. ``max_degree`` stays as a check of plausibility:
+a real building's topological map has a handful of neighbours per place (COLD: at most 8,
+one per 45-degree view), so a place of hundreds is a broken or hostile message, refused up
+front with the reason. The defaults are far above any building.
 """
 
 from __future__ import annotations

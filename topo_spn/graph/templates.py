@@ -39,17 +39,66 @@ class TemplateError(GraphError, ValueError):
 
 
 # ---------------------------------------------------------------------- the graph they match on
+TABLE_DEGREE = 16
+"""The neighbour table has at most max(TABLE_DEGREE, twice the mean degree) columns; places
+with more neighbours (hubs) keep their complete lists in :class:`HubLists`."""
+
+
+@dataclass(frozen=True, eq=False)
+class HubLists:
+    """Complete neighbour lists of the places whose table row is truncated (the *hubs*), as
+    CSR: ``neighbors[start[i]:start[i + 1]]`` are the neighbours of place ``places[i]``,
+    ascending. ``edge_keys`` [E] are ``a * N + b`` (a < b) of every edge, sorted, for exact
+    edge look-ups. All O(N + E)."""
+
+    places: np.ndarray
+    start: np.ndarray
+    neighbors: np.ndarray
+    edge_keys: np.ndarray
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.places.nbytes + self.start.nbytes + self.neighbors.nbytes + self.edge_keys.nbytes)
+
+
 @dataclass(frozen=True, eq=False)
 class PlaceGraph:
     """Structure of a map as arrays, for matching: places 0..N-1 and their neighbours.
 
-    ``neighbors`` is [N, D] (D = the largest degree), padded with :data:`PAD`. A row may
-    list a neighbour twice (the graph of three-node paths does: two paths linked by two
-    edges); matching then simply favours the better-linked neighbour.
+    ``neighbors`` is [N, D], padded with :data:`PAD`. A row may list a neighbour twice (the
+    graph of three-node paths does: two paths linked by two edges); matching then simply
+    favours the better-linked neighbour.
+
+    Memory is O(N + E) whatever the degrees (issue #15: one hub joined to every place used
+    to make the table N x N). :meth:`from_edges` makes D the largest degree, but at most
+    max(:data:`TABLE_DEGREE`, twice the mean degree rounded up), so N x D is at most
+    max(16 N, 4 E + 2 N). A place of more than D neighbours (a *hub*) lists its D
+    lowest-numbered neighbours in its row and all of them in ``hubs`` (:class:`HubLists`,
+    None when no place is a hub: then the table is complete and everything is as it was).
+    Every other row is complete, so a hub is listed in the row of each neighbour that is
+    not a hub itself.
+
+    Exact for hubs: :func:`pick_available_neighbors` (so every template's matcher) draws a
+    hub's neighbours from its complete list, uniformly among the available ones, and
+    :attr:`edges`, :meth:`has_edge` (the hierarchy's order scores) and :meth:`components`
+    use every edge. Only code that reads the table directly sees a hub's first D
+    neighbours alone, because gathering complete rows would make every pivot's gather as
+    wide as the hub (the N x N of issue #15). In :mod:`topo_spn.graph.partition` that is
+    (1) the count of free neighbours behind Algorithm 1's critical-place priority (a hub's
+    count covers its first D, and drops when any neighbour is taken): priorities only; (2)
+    the links of the hierarchy's graph of inner occurrences: an occurrence holding a hub
+    lists links to the occurrences of its first D neighbours only, but each of those others
+    lists its link to the hub's occurrence, so a pair can still form from that side; a link
+    is lost only where every edge between the two occurrences joins two hubs neither of
+    whose rows lists the other. In :mod:`topo_spn.graph.partition_update`, (3) the region
+    re-partitioned around a changed hub grows only by its first D neighbours: fewer
+    occurrences are dissolved, none invalid (a kept occurrence holds no changed place).
+    Occurrences stay connected by real edges, matched to their template, and exact covers.
     """
 
     num_places: int
     neighbors: np.ndarray = field(repr=False)
+    hubs: HubLists | None = field(default=None, repr=False)
 
     @classmethod
     def from_edges(cls, num_places: int, edges: np.ndarray) -> PlaceGraph:
@@ -62,11 +111,20 @@ class PlaceGraph:
         low, high = edges.min(axis=1), edges.max(axis=1)
         unique = np.unique(low * num_places + high)  # 1-D keys: much faster than unique rows
         edges = np.stack([unique // num_places, unique % num_places], axis=1)
-        return cls(num_places, _padded_neighbors(num_places, np.concatenate([edges, edges[:, ::-1]])))
+        table, hubs = _neighbor_table(num_places, np.concatenate([edges, edges[:, ::-1]]), unique)
+        return cls(num_places, table, hubs)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the graph's arrays (the table and any hub lists)."""
+        return int(self.neighbors.nbytes + (self.hubs.nbytes if self.hubs is not None else 0))
 
     @cached_property
     def edges(self) -> np.ndarray:
         """[E, 2] each undirected edge once, as (a, b) with a < b, sorted."""
+        if self.hubs is not None:
+            keys = self.hubs.edge_keys
+            return np.stack([keys // self.num_places, keys % self.num_places], axis=1).reshape(-1, 2)
         src = np.broadcast_to(np.arange(self.num_places)[:, None], self.neighbors.shape)
         keep = src < self.neighbors
         keys = np.unique(src[keep] * self.num_places + self.neighbors[keep])
@@ -83,22 +141,51 @@ class PlaceGraph:
     def has_edge(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Elementwise over 1-D arrays: is there an edge a-b? (False where either is PAD.)"""
         a, b = np.asarray(a), np.asarray(b)
+        if self.hubs is not None:  # a hub's row is truncated: look the edge up among all
+            keys = self.hubs.edge_keys
+            key = np.minimum(a, b) * self.num_places + np.maximum(a, b)
+            at = np.minimum(np.searchsorted(keys, key), keys.size - 1)
+            return (a >= 0) & (b >= 0) & (keys[at] == key)
         rows = self.neighbors[np.where(a >= 0, a, 0)]
         return (a >= 0) & (b >= 0) & np.any(rows == b[:, None], axis=1)
 
+    def hub_index(self, places: np.ndarray) -> np.ndarray:
+        """[P] each place's index in ``hubs.places``, -1 where its table row is complete."""
+        if self.hubs is None:
+            return np.full(np.shape(places), -1, dtype=np.int64)
+        hubs = self.hubs.places
+        at = np.minimum(np.searchsorted(hubs, places), hubs.size - 1)
+        return np.where(hubs[at] == places, at, -1)
 
-def _padded_neighbors(num_places: int, directed: np.ndarray) -> np.ndarray:
-    """[N, max degree] neighbour lists from directed edges, padded with PAD."""
+
+def table_width(num_places: int, num_directed: int) -> int:
+    """Most columns of a neighbour table: max(:data:`TABLE_DEGREE`, 2 x the mean degree, rounded up)."""
+    return max(TABLE_DEGREE, 2 * -(-num_directed // max(num_places, 1)))
+
+
+def _neighbor_table(num_places: int, directed: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, HubLists | None]:
+    """[N, D] neighbour lists from directed edges, ascending, padded with PAD (D: the largest
+    degree, at most :func:`table_width`), and the complete lists of the places they truncate.
+    ``keys`` are the sorted undirected edge keys (kept for exact look-ups when there are hubs)."""
     if directed.size == 0:
-        return np.full((num_places, 0), PAD, dtype=np.int64)
+        return np.full((num_places, 0), PAD, dtype=np.int64), None
     order = np.lexsort((directed[:, 1], directed[:, 0]))
     src, dst = directed[order, 0], directed[order, 1]
     degree = np.bincount(src, minlength=num_places)
     starts = np.concatenate([[0], np.cumsum(degree)[:-1]])
     rank = np.arange(src.size) - starts[src]
-    table = np.full((num_places, int(degree.max())), PAD, dtype=np.int64)
-    table[src, rank] = dst
-    return table
+    largest = int(degree.max())
+    width = min(largest, table_width(num_places, src.size))
+    table = np.full((num_places, width), PAD, dtype=np.int64)
+    if width == largest:  # every row complete (any real building's map)
+        table[src, rank] = dst
+        return table, None
+    listed = rank < width
+    table[src[listed], rank[listed]] = dst[listed]
+    hub = degree > width
+    places = np.nonzero(hub)[0]
+    start = np.concatenate([[0], np.cumsum(degree[places])])
+    return table, HubLists(places, start, dst[hub[src]], keys)
 
 
 def pick_available_neighbors(
@@ -114,8 +201,39 @@ def pick_available_neighbors(
 
     Returns ([P, count] places, PAD where there were fewer, [P] how many were found).
     ``available`` is [K, N]; ``part`` says which partition's availability each row uses.
+    A hub centre's neighbours are drawn from its complete list (:class:`HubLists`),
+    uniformly among the available ones, in O(its degree) per (partition, hub), however many
+    rows share it; the other rows use the table.
     """
-    cand = graph.neighbors[centre]  # [P, D]
+    if graph.hubs is None:  # every row complete: the table alone
+        return _pick_from_table(graph.neighbors, part, centre, available, rng, count, exclude)
+    hub = graph.hub_index(centre)
+    at_hub = hub >= 0
+    if not at_hub.any():
+        return _pick_from_table(graph.neighbors, part, centre, available, rng, count, exclude)
+    rest = ~at_hub
+    chosen = np.full((centre.shape[0], count), PAD, dtype=np.int64)
+    found = np.zeros(centre.shape[0], dtype=np.int64)
+    chosen[rest], found[rest] = _pick_from_table(
+        graph.neighbors, part[rest], centre[rest], available, rng, count, None if exclude is None else exclude[rest]
+    )
+    chosen[at_hub], found[at_hub] = _pick_at_hubs(
+        graph.hubs, part[at_hub], hub[at_hub], available, rng, count, None if exclude is None else exclude[at_hub]
+    )
+    return chosen, found
+
+
+def _pick_from_table(
+    table: np.ndarray,
+    part: np.ndarray,
+    centre: np.ndarray,
+    available: np.ndarray,
+    rng: np.random.Generator,
+    count: int,
+    exclude: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pick_available_neighbors` over complete table rows."""
+    cand = table[centre]  # [P, D]
     ok = cand >= 0
     flat = available.reshape(-1)  # one flat gather is much cheaper than 2-D fancy indexing
     ok &= flat[(part * available.shape[1])[:, None] + np.where(ok, cand, 0)]
@@ -137,6 +255,53 @@ def pick_available_neighbors(
         found += hit
         flat_key[at] = -1.0
     return chosen, found
+
+
+def _pick_at_hubs(
+    hubs: HubLists,
+    part: np.ndarray,
+    hub: np.ndarray,
+    available: np.ndarray,
+    rng: np.random.Generator,
+    count: int,
+    exclude: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pick_available_neighbors` for rows whose centre is hub ``hub`` (an index into
+    ``hubs.places``): each distinct (partition, hub) gathers its available neighbours once
+    (O(K x E) at most); each row then draws ``count`` distinct positions among them."""
+    n = available.shape[1]
+    pairs, inverse = np.unique(part * hubs.places.size + hub, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pair_part, pair_hub = np.divmod(pairs, hubs.places.size)
+    first = hubs.start[pair_hub]
+    lengths = hubs.start[pair_hub + 1] - first
+    owner = np.repeat(np.arange(pairs.size), lengths)
+    gathered = np.cumsum(lengths) - lengths
+    nbr = hubs.neighbors[np.arange(owner.size) - gathered[owner] + first[owner]]
+    free = available.reshape(-1)[pair_part[owner] * n + nbr]
+    owner, nbr = owner[free], nbr[free]  # each pair's available neighbours, ascending
+    size = np.bincount(owner, minlength=pairs.size)
+    offset = (np.cumsum(size) - size)[inverse]
+    left = size[inverse]
+    used = np.full((hub.size, count + 1), np.iinfo(np.int64).max)  # positions taken, per row
+    if exclude is not None and owner.size:
+        keys = owner * n + nbr  # sorted: pairs ascending, neighbours ascending within
+        target = inverse * n + exclude
+        at = np.minimum(np.searchsorted(keys, target), keys.size - 1)
+        hit = (exclude >= 0) & (keys[at] == target)
+        used[hit, 0] = at[hit] - offset[hit]
+        left = left - hit
+    draws = rng.random((hub.size, count))
+    chosen = np.full((hub.size, count), PAD, dtype=np.int64)
+    for slot in range(count):
+        ok = left > slot
+        remaining = np.maximum(left - slot, 1)
+        position = np.minimum((draws[:, slot] * remaining).astype(np.int64), remaining - 1)
+        for taken in np.sort(used, axis=1).T:  # the position-th of the positions not yet taken
+            position += position >= taken
+        chosen[ok, slot] = nbr[offset[ok] + position[ok]]
+        used[ok, slot + 1] = position[ok]
+    return chosen, np.clip(left, 0, count)
 
 
 # ---------------------------------------------------------------------- templates
