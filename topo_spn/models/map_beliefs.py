@@ -73,6 +73,7 @@ from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
 from topo_spn.models.factor_weights import FactorWeights, factor_weights, updated_factor_weights
+from topo_spn.models.superseded import StopCheck, stop_if_asked
 from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.spn.scatter import add_at
 
@@ -245,7 +246,7 @@ class MapBP:
         bp._state = bp._inherited_state(previous, kept, new_of_old, update.recomputed)
         return bp
 
-    def beliefs(self, lam: Tensor, warm: bool = False) -> MapBeliefs:
+    def beliefs(self, lam: Tensor, warm: bool = False, should_stop: StopCheck | None = None) -> MapBeliefs:
         """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of
         ones are unknown, others likelihoods).
 
@@ -259,8 +260,12 @@ class MapBP:
         that touch a place whose evidence changed, or that are new: an update that changes
         a few places costs the messages it changes, not the whole map's (docs/design.md,
         "Growing maps"). The result agrees with a cold start to about the tolerance.
+
+        ``should_stop`` (optional) is asked before every update; when it says so,
+        :class:`~topo_spn.models.superseded.Superseded` ends the query (and the next warm
+        one starts cold).
         """
-        return self._propagate(lam, self.settings.iterations, skip_clamped=True, warm=warm)
+        return self._propagate(lam, self.settings.iterations, skip_clamped=True, warm=warm, should_stop=should_stop)
 
     def pseudo_log_likelihood(self, labels: Tensor) -> Tensor:
         """[B, N] ``log P(x_v | x_rest)`` of labellings ``labels`` [B, N] (-1: unlabelled, NaN
@@ -275,12 +280,18 @@ class MapBP:
         return torch.where(known, value, torch.nan)
 
     def _propagate(
-        self, lam: Tensor, limit: int, skip_clamped: bool, in_turn: bool = True, warm: bool = False
+        self,
+        lam: Tensor,
+        limit: int,
+        skip_clamped: bool,
+        in_turn: bool = True,
+        warm: bool = False,
+        should_stop: StopCheck | None = None,
     ) -> MapBeliefs:
         """Message updates until the largest change is below the tolerance (at most
         ``limit``); with ``skip_clamped``, over the factors with a place not clamped in some
         batch row only; templates ``in_turn`` (else all in parallel, every message computed
-        from the previous update's); ``warm``: see :meth:`beliefs`. The state of one-row
+        from the previous update's); ``warm``, ``should_stop``: see :meth:`beliefs`. The state of one-row
         queries over the skipped factors is kept for the next warm one."""
         if lam.dim() != 3 or lam.shape[1] != self.num_places:
             raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
@@ -310,6 +321,7 @@ class MapBP:
         reused: list[Tensor] | None = None
         iterations, damping = 0, 0.0
         while iterations < limit:
+            stop_if_asked(should_stop)
             change = total if in_turn else torch.zeros_like(total)  # what the next template reads
             moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
             for i, f in enumerate(self._factors):

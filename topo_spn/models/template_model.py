@@ -45,6 +45,7 @@ from topo_spn.models.map_evidence import (
 )
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.pattern_memo import PatternMemo
+from topo_spn.models.superseded import StopCheck, stop_if_asked
 from topo_spn.models.template_config import Beliefs, TemplateConfig
 from topo_spn.models.template_factor import TemplateFactor
 from topo_spn.models.template_data import WeightedRows, occurrence_rows, place_graph
@@ -344,6 +345,7 @@ class TemplateModel:
         seed: int | None = DEFAULT_SEED,
         mixing: Mixing | None = None,
         beliefs: Beliefs | None = None,
+        should_stop: StopCheck | None = None,
     ) -> TemplateInference:
         """Marginals, MPE completion, log-likelihood and novelty of ``topo_map``.
 
@@ -356,6 +358,8 @@ class TemplateModel:
         partitions mixed by ``mixing`` ("posterior": its exact marginals, "prior": the
         average of the partitions' own marginals, see :meth:`InstanceSPN.query`). None: the
         config's, except that giving ``mixing`` alone asks for "partitions".
+        ``should_stop`` (optional) is asked between the steps (:mod:`topo_spn.models.superseded`):
+        when it says so, :class:`~topo_spn.models.superseded.Superseded` ends the work.
         """
         category_permutation(tuple(topo_map.categories), self.categories)  # same category set?
         ids = topo_map.arrays().ids
@@ -369,6 +373,7 @@ class TemplateModel:
                 np.zeros(0), k,
             )
         structure = self._structure(topo_map, k, seed)
+        stop_if_asked(should_stop)
         lam_t = torch.from_numpy(lam).to(torch.float32)[None]
         if beliefs is None:
             beliefs = "partitions" if mixing is not None else self.config.beliefs
@@ -377,7 +382,8 @@ class TemplateModel:
             marginals = query.marginals
         else:  # log S and the leave-one-out ratios do not depend on the mixing; "posterior" is one backward pass
             query, mpe = structure.instance.answer(lam_t, "posterior", warm=True)
-            marginals = structure.map_bp(self).beliefs(lam_t, warm=True).marginals
+            stop_if_asked(should_stop)
+            marginals = structure.map_bp(self).beliefs(lam_t, warm=True, should_stop=should_stop).marginals
         log_likelihood = float(query.log_likelihood[0])
         per_place, soft = _novelty_measure(structure.instance, lam, log_likelihood)
         place_novelty = np.where(observed >= 0, query.log_loo_ratio[0].double().numpy(), np.nan)
