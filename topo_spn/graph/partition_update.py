@@ -91,6 +91,7 @@ def update_partitions(
     # dissolve its occurrences (in the region, or removed), and its new index
     dissolving = np.append(np.where(new_of_old >= 0, region[np.maximum(new_of_old, 0)], True), False)
     renumbered = np.append(new_of_old, PAD)
+    same_numbers = bool(np.array_equal(new_of_old, np.arange(new_of_old.size)))  # a map that only grew
     # what the kept occurrences leave free: new places in every partition, and the
     # surviving places of the dissolved occurrences (no pass over K x N to find them)
     is_new = np.ones(n, dtype=bool)
@@ -103,15 +104,37 @@ def update_partitions(
         rows = np.broadcast_to(occ.partition[~keep, None], gone.shape)
         freed_keys.append(rows[gone >= 0] * n + gone[gone >= 0])
         index = np.nonzero(keep)[0]
-        kept_groups.append((index, occ.partition[index], renumbered[occ.places[index]]))
+        places = occ.places[index]
+        kept_groups.append((index, occ.partition[index], places if same_numbers else renumbered[places]))
     keys = unique_keys(np.concatenate(freed_keys))  # partition-major, as np.nonzero(available) lists them
-    freed = (keys // max(n, 1), keys % max(n, 1))
-    available = np.zeros((k, n), dtype=bool)
+    freed_part, freed_place = keys // max(n, 1), keys % max(n, 1)
+    local, places_of = _local_graph(graph, unique_keys(freed_place))
+    available = np.zeros((k, local.num_places), dtype=bool)
+    freed = (freed_part, np.searchsorted(places_of, freed_place) if places_of is not None else freed_place)
     available[freed] = True
+    found = [greedy_cover(local, t, available, rng, freed) for t in templates]
+    if places_of is not None:
+        found = [(part, np.where(places >= 0, places_of[np.maximum(places, 0)], PAD)) for part, places in found]
     repartitioned = int(keys.size)
-    found = [greedy_cover(graph, t, available, rng, freed) for t in templates]
     occurrences, kept = [], []
     for template, (old_index, part, places), (new_part, new_places) in zip(templates, kept_groups, found):
         occurrences.append(Occurrences(template, np.concatenate([part, new_part]), np.concatenate([places, new_places])))
         kept.append(np.concatenate([old_index, np.full(new_part.size, -1, dtype=np.int64)]))
     return PartitionUpdate(PartitionSet(n, k, tuple(occurrences)), tuple(kept), np.asarray(changed, dtype=bool), repartitioned)
+
+
+def _local_graph(graph: PlaceGraph, places: np.ndarray) -> tuple[PlaceGraph, np.ndarray | None]:
+    """The graph Algorithm 1 needs to cover ``places`` (sorted; the places some partition left
+    free): those places, in the same order, and one more that stands for every place outside
+    them, never available (so a place keeps its degree: ``isolated`` still means no edge).
+    Its arrays are as large as the freed region, not the map: every pass of Algorithm 1 over
+    (partition, place) pairs then costs K x the region. Returns the graph and the global
+    index of each of its places (None: ``graph`` itself, when it has hubs, whose complete
+    neighbour lists are global)."""
+    if graph.hubs is not None:
+        return graph, None
+    local_of = np.full(graph.num_places, places.size, dtype=np.int64)  # outside: the stand-in
+    local_of[places] = np.arange(places.size)
+    rows = graph.neighbors[places]
+    table = np.vstack([np.where(rows >= 0, local_of[np.maximum(rows, 0)], PAD), np.full((1, rows.shape[1]), PAD)])
+    return PlaceGraph(places.size + 1, table), places
