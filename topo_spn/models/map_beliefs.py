@@ -174,7 +174,9 @@ class _State:
 
     ``lam`` [B, N, C] the evidence they answer (NaN rows: not seen yet); per factor group the
     messages ``log_mu`` [B, n, |T|, C], whether each occurrence's were computed (``known``
-    [n]) and are ``counted`` (not every place of it clamped), the ``exponent`` [B, n] each
+    [n]) and are ``counted`` (not every place of it clamped), which of those have ``again``
+    [n] at least two free places (a message to a place depends on the others only, so one
+    with a single free place sends it an exact conditional at once), the ``exponent`` [B, n] each
     was counted with in ``total`` [B, N + 1, C] (the places' unaries plus every counted
     message times its exponent; row N: PAD), and ``stale`` [n]: occurrences whose exponent
     must be recomputed although their places' evidence did not change (their alpha did).
@@ -185,6 +187,7 @@ class _State:
     log_mu: list[Tensor]
     known: list[Tensor]
     counted: list[Tensor]
+    again: list[Tensor]
     exponent: list[Tensor]
     stale: list[Tensor]
     total: Tensor
@@ -315,10 +318,8 @@ class MapBP:
             touched[rows] = True
             active.append(state.counted[i] & (~state.known[i] | touched))
         total, log_mu = state.total, state.log_mu
-        # A message to a slot depends on the other slots only, and only messages to free
-        # places matter: a factor with one free place sends it an exact conditional at once.
         free = ~fixed
-        reused: list[Tensor] | None = None
+        again: list[Tensor] | None = None  # rows of the occurrences that can change again
         iterations, damping = 0, 0.0
         while iterations < limit:
             stop_if_asked(should_stop)
@@ -347,9 +348,8 @@ class MapBP:
             if not bool(moved.any()):
                 break
             # a factor none of whose places moved would send the same messages again
-            if reused is None:
-                reused = [((free[f.index] & f.filled).sum(dim=1) >= 2) & state.counted[i] for i, f in enumerate(self._factors)]
-            active = [moved[f.index].any(dim=1) & again for f, again in zip(self._factors, reused)]
+            again = again or [torch.nonzero(rows)[:, 0] for rows in state.again]
+            active = [_rows_touching(moved, f.index, rows) for f, rows in zip(self._factors, again)]
             if iterations == UNDAMPED_UPDATES:  # not converged yet: oscillating, damp from now on
                 damping = s.damping
         state.lam = lam.clone()
@@ -369,6 +369,7 @@ class MapBP:
             log_mu=[torch.zeros(batch, *f.index.shape, c, dtype=dtype) for f in self._factors],
             known=[torch.zeros(f.index.shape[0], dtype=torch.bool) for f in self._factors],
             counted=[torch.zeros(f.index.shape[0], dtype=torch.bool) for f in self._factors],
+            again=[torch.zeros(f.index.shape[0], dtype=torch.bool) for f in self._factors],
             exponent=[torch.zeros(batch, f.index.shape[0], dtype=dtype) for f in self._factors],
             stale=[torch.ones(f.index.shape[0], dtype=torch.bool) for f in self._factors],
             total=total,
@@ -387,6 +388,7 @@ class MapBP:
         add_at(state.total, 1, part.index.flatten(), delta.flatten(1, 2))
         state.exponent[i][:, rows] = exponent
         state.counted[i][rows] = counted
+        state.again[i][rows] = counted & ((~fixed[part.index] & part.filled).sum(dim=1) >= 2)
         state.stale[i][rows] = False
 
     def _inherited_state(
@@ -405,7 +407,7 @@ class MapBP:
         old_n = previous.num_places
         total = torch.zeros(1, self.num_places + 1, c, dtype=dtype)
         total.index_add_(1, renumbered[:old_n], old.total[:, :old_n] - previous.log_unary[None])
-        state = _State(torch.full((1, self.num_places, c), torch.nan, dtype=dtype), [], [], [], [], [], total)
+        state = _State(torch.full((1, self.num_places, c), torch.nan, dtype=dtype), [], [], [], [], [], [], total)
         by_group = {f.group: j for j, f in enumerate(previous._factors)}
         for f in self._factors:
             j, count = by_group.get(f.group), f.index.shape[0]
@@ -414,6 +416,7 @@ class MapBP:
                 state.exponent.append(torch.zeros(1, count, dtype=dtype))
                 state.known.append(torch.zeros(count, dtype=torch.bool))
                 state.counted.append(torch.zeros(count, dtype=torch.bool))
+                state.again.append(torch.zeros(count, dtype=torch.bool))
                 state.stale.append(torch.ones(count, dtype=torch.bool))
                 continue
             rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
@@ -423,6 +426,7 @@ class MapBP:
             state.exponent.append(old.exponent[j].index_select(1, source).index_fill_(1, new_rows, 0))
             state.known.append(old.known[j][source] & ~new)
             state.counted.append(old.counted[j][source] & ~new)
+            state.again.append(old.again[j][source] & ~new)
             state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool)) | new)
             dissolved = torch.ones(previous._factors[j].index.shape[0], dtype=torch.bool)
             dissolved[rows[rows >= 0]] = False
@@ -433,6 +437,14 @@ class MapBP:
         total[0, self.num_places] = 0
         state.lam[0, renumbered[:old_n][renumbered[:old_n] < self.num_places]] = old.lam[0, renumbered[:old_n] < self.num_places]
         return state
+
+
+def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
+    """[n] bool: which of the occurrences ``rows`` (indices into ``index`` [n, |T|]) hold a
+    place marked in ``places`` [N + 1] (only those rows are looked at)."""
+    touching = torch.zeros(index.shape[0], dtype=torch.bool)
+    touching[rows[places[index[rows]].any(dim=1)]] = True
+    return touching
 
 
 def _clamped(lam: Tensor) -> Tensor:
