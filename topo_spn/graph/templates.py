@@ -30,6 +30,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from topo_spn.graph.errors import GraphError
+from topo_spn.graph.sorted_keys import unique_keys
 
 PAD = -1  # an empty slot (and an absent neighbour in PlaceGraph.neighbors)
 
@@ -109,7 +110,7 @@ class PlaceGraph:
         if np.any(edges[:, 0] == edges[:, 1]):
             raise TemplateError("self-loops are not edges of a place graph")
         low, high = edges.min(axis=1), edges.max(axis=1)
-        unique = np.unique(low * num_places + high)  # 1-D keys: much faster than unique rows
+        unique = unique_keys(low * num_places + high)  # 1-D keys: much faster than unique rows
         edges = np.stack([unique // num_places, unique % num_places], axis=1)
         table, hubs = _neighbor_table(num_places, np.concatenate([edges, edges[:, ::-1]]), unique)
         return cls(num_places, table, hubs)
@@ -127,7 +128,7 @@ class PlaceGraph:
             return np.stack([keys // self.num_places, keys % self.num_places], axis=1).reshape(-1, 2)
         src = np.broadcast_to(np.arange(self.num_places)[:, None], self.neighbors.shape)
         keep = src < self.neighbors
-        keys = np.unique(src[keep] * self.num_places + self.neighbors[keep])
+        keys = unique_keys(src[keep] * self.num_places + self.neighbors[keep])
         return np.stack([keys // self.num_places, keys % self.num_places], axis=1).reshape(-1, 2)
 
     def components(self) -> np.ndarray:

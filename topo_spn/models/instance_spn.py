@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -233,13 +233,7 @@ class InstanceSPN:
         one_row = lam.shape[0] == 1
         memory = self._memory if warm and one_row else None
         self._memory = None  # its answers are updated in place: not reusable if this query fails
-        answers, fresh = self._answers(lam, padded, memory)
-        if memory is None:
-            table = self._jacobian_table(answers, lam.shape[0])
-        else:
-            table = memory.table
-            for g, a, rows in zip(self._groups, answers, fresh):
-                _write_jacobians(table, g, a.jacobian, rows)
+        answers, table = self._answers(lam, padded, memory)
         if one_row:
             known = tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers)
             self._memory = _Memory(lam[0].clone(), tuple(answers), known, table)
@@ -260,12 +254,11 @@ class InstanceSPN:
             if g.group in old:  # rows of new occurrences copy row 0 but are not known
                 rows = torch.from_numpy(np.asarray(kept[g.group], dtype=np.int64))
                 previous_answer, previous_known = old[g.group]
-                answers.append(TemplateAnswers(*(f.index_select(1, rows.clamp_min(0)) for f in previous_answer.fields())))
+                answers.append(TemplateAnswers(*(None if f is None else f.index_select(1, rows.clamp_min(0)) for f in previous_answer.fields())))
                 known.append(previous_known[rows.clamp_min(0)] & (rows >= 0))
             else:
                 answers.append(TemplateAnswers(
-                    torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, c, dtype=memory.lam.dtype),
-                    torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long),
+                    torch.zeros(1, n, dtype=memory.lam.dtype), None, torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long)
                 ))
                 known.append(torch.zeros(n, dtype=torch.bool))
         lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
@@ -278,25 +271,28 @@ class InstanceSPN:
         old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
         self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(1, old_of_new))
 
-    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], list[Tensor | None]]:
-        """Every group's per-occurrence answers; with ``memory`` (one row), only the
-        occurrences that are not known or touch a place whose evidence changed are
-        evaluated, and written over the memory's answers in place. Also returns, per group,
-        the rows evaluated (None: all)."""
+    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], Tensor]:
+        """Every group's per-occurrence values and MPE answers, and the jacobian table that
+        holds their gradients (:meth:`_jacobian_table`; the answers do not keep them). With
+        ``memory`` (one row), only the occurrences that are not known or touch a place whose
+        evidence changed are evaluated, and written over the memory's answers and table in
+        place."""
         codes = _place_codes(padded)
         if memory is None:
-            return [_evaluate(g, padded, codes, g.index) for g in self._groups], [None] * len(self._groups)
+            answers = [_evaluate(g, padded, codes, g.index) for g in self._groups]
+            return [replace(a, jacobian=None) for a in answers], self._jacobian_table(answers, lam.shape[0])
         dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
-        answers, evaluated = [], []
+        answers = []
         for g, old, known in zip(self._groups, memory.answers, memory.known):
             rows = torch.nonzero(~known | dirty[g.index].any(dim=1))[:, 0]
-            evaluated.append(rows)
             if rows.numel() == 0:
                 answers.append(old)
                 continue
             new = _evaluate(g, padded, codes, g.index[rows])
-            answers.append(TemplateAnswers(*(mine.index_copy_(1, rows, theirs) for mine, theirs in zip(old.fields(), new.fields()))))
-        return answers, evaluated
+            _write_jacobians(memory.table, g, new.jacobian, rows)
+            merged = (None if mine is None else mine.index_copy_(1, rows, theirs) for mine, theirs in zip(old.fields(), replace(new, jacobian=None).fields()))
+            answers.append(TemplateAnswers(*merged))
+        return answers, memory.table
 
     def _query(self, lam: Tensor, answers: list[TemplateAnswers], table: Tensor, mixing: Mixing) -> InstanceQuery:
         if mixing not in MIXINGS:
@@ -358,7 +354,8 @@ class InstanceSPN:
 @dataclass(frozen=True)
 class _Memory:
     """The last one-row answer: its evidence [N, C] (NaN rows: places it did not have), per
-    group the occurrences' answers and whether each is ``known`` [n] (False: new)."""
+    group the occurrences' values and MPE answers (their gradients are in ``table``) and
+    whether each is ``known`` [n] (False: new)."""
 
     lam: Tensor
     answers: tuple[TemplateAnswers, ...]
@@ -380,11 +377,10 @@ def _one_place_forms(spn: SPN, weights: LogWeights, memo: PatternMemo | None) ->
 
 
 def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | None) -> None:
-    """Write group ``g``'s occurrence gradients ``jacobian`` [B, n, |T|, C] (of its ``rows``,
-    None: all) into ``table`` [B, N + 1, K, C] at (place, partition) of every slot."""
+    """Write the gradients ``jacobian`` [B, r, |T|, C] of group ``g``'s occurrences ``rows``
+    (None: all) into ``table`` [B, N + 1, K, C] at (place, partition) of every slot."""
     partition, index = (g.partition, g.index) if rows is None else (g.partition[rows], g.index[rows])
-    selected = jacobian if rows is None else jacobian[:, rows]
-    table[:, index, partition[:, None].expand_as(index)] = selected
+    table[:, index, partition[:, None].expand_as(index)] = jacobian
 
 
 def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:
