@@ -32,7 +32,8 @@ from topo_spn.data.grid import UNKNOWN, OccupancyGrid
 from topo_spn.data.sequence import Sequence
 from topo_spn.graph.categories import RAW_LABELS
 from topo_spn.mapping import MapperConfig, TopologicalMapper
-from topo_spn.mapping.evaluation import map_sequence, robot_path, thin_path
+from topo_spn.mapping.map_quality import map_sequence, robot_path
+from topo_spn.mapping.thinning import thin_path
 
 REPO = Path(__file__).resolve().parents[1]
 COLD_DIR = Path(os.environ.get("TOPO_SPN_COLD_DIR", REPO.parent / "shared" / "data" / "cold"))
@@ -164,7 +165,7 @@ def bench_quality(config: MapperConfig, every: bool) -> None:
 
 def draw_figure(config: MapperConfig, out: Path) -> None:
     from topo_spn.data.cold import load_cold_sequence
-    from topo_spn.mapping.figure import draw_mapped_floor
+    from topo_spn.viz.mapped_floor import draw_mapped_floor
 
     seq = load_cold_sequence(COLD_DIR / "topomaps" / "Stockholm/floor4_cloudy_a1")
     mapper = TopologicalMapper(RAW_LABELS, config)

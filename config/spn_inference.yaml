@@ -12,6 +12,7 @@
     novelty_topic: novelty
     markers_topic: semantic_map/markers
     publish_markers: true
+    abandon_superseded: true       # stop on a map once a newer one waits (never twice in a row)
     torch_threads: 1
     diagnostics_period: 1.0
     max_places: 100000             # larger maps are refused

@@ -18,7 +18,7 @@
     sensor_range: 4.0              # m
     gibbs_sweeps: 100
     seed: 0
-    min_update_distance: 0.1       # m
+    min_update_distance: 0.5       # m: a pose this far from the last mapped one is mapped (as offline)
     publish_markers: true
     min_resolution: 0.005          # m per cell: finer grids are refused
     max_resolution: 1.0

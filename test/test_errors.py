@@ -14,10 +14,13 @@ import pytest
 import topo_spn
 from topo_spn.errors import TopoSpnError
 from topo_spn.graph.partition import PartitionError
+from topo_spn.models.superseded import Superseded
 
 # Errors that signal a bug, not bad input: deliberately no TopoSpnError, so that a command
 # lets them surface as a traceback instead of reporting them as the user's mistake.
 BUG_ERRORS: frozenset[type[Exception]] = frozenset({PartitionError})
+# Control flow, not an error at all: inference asked to stop (the node starts on the newer map).
+SIGNALS: frozenset[type[Exception]] = frozenset({Superseded})
 
 # What existing ``except`` clauses catch the package's errors as (kept as second bases).
 BUILTIN_BASES = (ValueError, RuntimeError, OSError)
@@ -46,17 +49,17 @@ ERRORS = package_errors()
 def test_the_walk_finds_the_errors() -> None:
     # Guards the walk itself: an empty list would pass the parametrized tests vacuously.
     assert TopoSpnError in ERRORS
-    assert BUG_ERRORS <= set(ERRORS)
+    assert BUG_ERRORS | SIGNALS <= set(ERRORS)
 
 
 @pytest.mark.parametrize("error", ERRORS, ids=_name)
 def test_every_input_error_is_a_topo_spn_error(error: type[Exception]) -> None:
-    assert issubclass(error, TopoSpnError) != (error in BUG_ERRORS)
+    assert issubclass(error, TopoSpnError) != (error in BUG_ERRORS | SIGNALS)
 
 
 @pytest.mark.parametrize(
     "error",
-    [e for e in ERRORS if not e.__module__.endswith(".errors")],
+    [e for e in ERRORS if not e.__module__.endswith(".errors") and e not in SIGNALS],
     ids=_name,
 )
 def test_raised_errors_keep_a_builtin_base(error: type[Exception]) -> None:

@@ -112,7 +112,7 @@ def test_round_trip_messages(written: dict[str, Path], storage: str) -> None:
     want = {
         bags.MAP_TOPIC: [mt.grid_to_msg(typestore, seq.grid, t0)],
         bags.POSE_TOPIC: [mt.pose_to_msg(typestore, *row) for row in seq.poses],
-        bags.TOPO_MAP_TOPIC: [mt.topo_map_to_msg(typestore, seq.topo_map, t1)],
+        bags.TOPO_MAP_TOPIC: [mt.topo_map_to_bag_msg(typestore, seq.topo_map, t1)],
         bags.ROOMS_TOPIC: [mt.rooms_to_msg(typestore, seq.rooms, t0)],
     }
     got = bags.read_topics(written[storage], typestore, bags.TOPIC_TYPES)
@@ -158,7 +158,7 @@ def test_failed_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyP
     def boom(*args: object, **kwargs: object) -> None:
         raise RuntimeError("interrupted")
 
-    monkeypatch.setattr(mt, "topo_map_to_msg", boom)
+    monkeypatch.setattr(mt, "topo_map_to_bag_msg", boom)
     with pytest.raises(RuntimeError, match="interrupted"):
         bags.write_sequence_bag(make_sequence(), tmp_path / "bag")
     assert list(tmp_path.iterdir()) == []
@@ -264,7 +264,7 @@ def _messages(typestore: Typestore) -> dict[str, tuple[str, Any]]:
     return {
         bags.MAP_TOPIC: (mt.OCCUPANCY_GRID, mt.grid_to_msg(typestore, seq.grid)),
         bags.POSE_TOPIC: (mt.POSE_WITH_COVARIANCE_STAMPED, mt.pose_to_msg(typestore, 1.0, 0.0, 0.0, 0.0)),
-        bags.TOPO_MAP_TOPIC: (mt.TOPOLOGICAL_MAP, mt.topo_map_to_msg(typestore, seq.topo_map)),
+        bags.TOPO_MAP_TOPIC: (mt.TOPOLOGICAL_MAP, mt.topo_map_to_bag_msg(typestore, seq.topo_map)),
     }
 
 

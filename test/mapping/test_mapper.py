@@ -10,8 +10,8 @@ import pytest
 from topo_spn.data.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from topo_spn.graph.topo_map import TopoMap, maps_close
 from topo_spn.mapping import GridPatch, MapperConfig, MapperInputError, MapUpdate, TopologicalMapper, grid_from_flat
+from topo_spn.mapping.map_quality import edges_crossing_occupied, median_nearest_neighbour
 from topo_spn.mapping.mapper import InputLimits, planar_rotation_problem
-from topo_spn.mapping.evaluation import edges_crossing_occupied, median_nearest_neighbour
 
 CATEGORIES = ("DW", "CR", "1PO", "2PO")
 RES = 0.05

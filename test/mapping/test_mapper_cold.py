@@ -9,7 +9,7 @@ import pytest
 from topo_spn.data.grid import FREE
 from topo_spn.graph.categories import RAW_LABELS
 from topo_spn.mapping import TopologicalMapper
-from topo_spn.mapping.evaluation import RunReport, map_sequence
+from topo_spn.mapping.map_quality import RunReport, map_sequence
 
 SEQUENCES = ("Stockholm/floor4_cloudy_a1", "Freiburg/seq1_cloudy1")
 

@@ -10,7 +10,7 @@ import pytest
 from topo_spn.data.synth import generate_floor
 from topo_spn.graph.categories import RAW_LABELS
 from topo_spn.mapping import MapperConfig, TopologicalMapper
-from topo_spn.mapping.evaluation import RunReport, map_sequence
+from topo_spn.mapping.map_quality import RunReport, map_sequence
 from topo_spn.mapping.thinning import thin_path
 
 SEEDS = (0, 1)

@@ -1,4 +1,4 @@
-"""The pose-thinning rule shared by the offline mapper and the quality measures."""
+"""The pose-thinning rule shared by the live node, the offline mapper and the quality measures."""
 
 from __future__ import annotations
 
@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from topo_spn.mapping import MapperConfig
-from topo_spn.mapping.thinning import thin_path
+from topo_spn.mapping.thinning import far_enough, thin_path
+
+
+def test_a_pose_is_mapped_that_far_in_a_straight_line_from_the_last_mapped_one() -> None:
+    assert far_enough(None, (5.0, 5.0), 0.5)  # the first pose always
+    assert far_enough((0.0, 0.0), (0.3, 0.4), 0.5) and not far_enough((0.0, 0.0), (0.3, 0.39), 0.5)
+    assert far_enough((1.0, 1.0), (1.0, 1.0), 0.0)
 
 
 def test_a_pose_is_kept_that_far_in_a_straight_line_from_the_last_kept() -> None:

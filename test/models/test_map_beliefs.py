@@ -198,18 +198,23 @@ def test_fully_clamped_factors_are_skipped_without_changing_beliefs() -> None:
     torch.testing.assert_close(skipped[0, [0, 1, 2, 3, 5]], lam[0, [0, 1, 2, 3, 5]])
 
 
-@pytest.mark.parametrize("bad", [{"strength": 0.0}, {"iterations": 0}, {"damping": 1.0}, {"tolerance": 0.0}])
+@pytest.mark.parametrize("bad", [{"strength": 0.0}, {"soft_strength": -1.0}, {"iterations": 0}, {"damping": 1.0}, {"tolerance": 0.0}])
 def test_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError):
         BPSettings(**bad)
 
 
-def test_exponents_grow_with_the_share_of_clamped_places(tree) -> None:
+def test_exponents_move_with_the_shares_of_clamped_and_soft_places(tree) -> None:
     parts, edges, spns, _ = tree
-    bp = MapBP(parts, edges, factors(spns), settings=BPSettings(strength=1.0, clamped_strength=3.0))
+    settings = BPSettings(strength=1.0, clamped_strength=3.0, soft_strength=0.4)
+    bp = MapBP(parts, edges, factors(spns), settings=settings)
     three = next(f for f in bp._factors if f.index.shape[1] == 3)  # places 0, 1, 2
     clamped = torch.tensor([[False] * 6, [True, False, False, False, False, False], [True, True, True, False, False, False]])
-    np.testing.assert_allclose(three.exponents(clamped, 3.0).flatten().numpy(), [1.0, 1.0 + 2.0 / 3.0, 3.0])
+    soft = torch.tensor([[True, True, True, False, False, False], [False, True, False, False, False, False], [False] * 6])
+    expected = [0.4, 1.0 + 2.0 / 3.0 - 0.6 / 3.0, 3.0]  # all soft; one clamped, one soft; all clamped
+    np.testing.assert_allclose(three.exponents(clamped, soft, settings).flatten().numpy(), expected, rtol=1e-6)
+    no_soft = torch.zeros_like(soft)
+    np.testing.assert_allclose(three.exponents(clamped, no_soft, settings).flatten().numpy(), [1.0, 1.0 + 2.0 / 3.0, 3.0], rtol=1e-6)
 
 
 def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) -> None:

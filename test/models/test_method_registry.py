@@ -12,12 +12,12 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
+from fixtures.example_map import example_map
 
 from topo_spn.cli import main
 from topo_spn.data.synth import write_floors
 from topo_spn.evaluation.methods import BaselineMethod, registered_methods
 from topo_spn.graph.categories import load_category_set
-from topo_spn.graph.examples import example_map
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.baselines import Majority
 from topo_spn.models.errors import ModelError

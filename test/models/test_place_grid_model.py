@@ -12,21 +12,21 @@ import pytest
 import torch
 
 from topo_spn.graph.topo_map import Place, TopoMap
+from topo_spn.models.map_evidence import CategoryMismatchError
 from topo_spn.models.place_grid_model import (
     PlaceGridConfig,
     PlaceGridError,
     PlaceGridModel,
     PlaceGridSettings,
-    StructureConfig,
     default_settings_path,
 )
 from topo_spn.models.place_grid_projection import project_map
 from topo_spn.models.place_grid_rotation import orientation_angles, rotate_map
-from topo_spn.spn import FitConfig, SPNFormatError
+from topo_spn.spn import FitConfig, SPNFormatError, SPNShape
 
 CLASSES = ("DW", "CR", "1PO", "2PO")
 CONFIG = PlaceGridConfig(
-    structure=StructureConfig(depth=3, num_decompositions=3, num_sums=6, num_input_mixtures=4),
+    structure=SPNShape(depth=3, num_decompositions=3, num_sums=6, num_input_mixtures=4),
     fit=FitConfig(method="soft_em", epochs=15, smoothing=0.1, progress=False),
 )
 
@@ -131,6 +131,22 @@ def test_infer_fills_in_the_hidden_places(model: PlaceGridModel, floors) -> None
                 correct += completed.places[place.id].category == truth.places[place.id].category
         assert 0.0 <= result.novelty <= 1.0 and result.orientation == 0
     assert total > 50 and correct / total > 0.6
+
+
+def test_infer_refuses_a_map_of_other_categories(model: PlaceGridModel, floors) -> None:
+    """With the template model's error, which the inference node reports as its refusal;
+    the same categories in another order are the same set."""
+    truth = floors[1][0]
+    subset = TopoMap(("CR", "DW"))  # the grid's states could hold it: the check is the model's categories
+    subset.add_place(Place(0, 0.0, 0.0, category="CR"))
+    with pytest.raises(CategoryMismatchError, match="are not the model's"):
+        model.infer(subset)
+    reordered = TopoMap(tuple(reversed(CLASSES)))
+    for place in truth.places.values():
+        reordered.add_place(Place(place.id, place.x, place.y, place.placeholder, place.category))
+    for a, b, cost in truth.edges():
+        reordered.add_edge(a, b, cost)
+    assert model.infer(reordered).most_likely == model.infer(truth).most_likely
 
 
 def test_mpe_completes_occluded_cells_better_than_chance(model: PlaceGridModel, floors) -> None:

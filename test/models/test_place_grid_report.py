@@ -18,7 +18,7 @@ from topo_spn.models.place_grid_rotation import orientation_angles, project_orie
 from topo_spn.report.place_grid_experiment import ExperimentConfig, cross_validate, load_floors, summarise
 from topo_spn.report.place_grid_report import write_report
 from topo_spn.evaluation.metrics import auroc
-from topo_spn.report.place_grid_tasks import block_mask, hide_categories, random_mask, swap_labels
+from topo_spn.report.place_grid_tasks import block_mask, hide_categories, random_cell_mask, swap_labels
 
 SMALL = ExperimentConfig(occlusions=1, rotation_degrees=(0.0, 45.0, 90.0), rotation_maps=2)
 
@@ -29,7 +29,7 @@ def test_tasks() -> None:
     values[7 * 10 + 5] = 1
     mask = block_mask(values, CONFIG.grid, 5, 4, rng)
     assert mask.sum() == 25 and mask[7 * 10 + 5]
-    assert 10 < random_mask(150, 0.2, rng).sum() < 50
+    assert 10 < random_cell_mask(150, 0.2, rng).sum() < 50
     floor = office_floor(rng)
     swapped = swap_labels(floor, "DW", "CR")
     assert [p.category for p in swapped.places.values()].count("DW") == [

@@ -9,18 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from fixtures.example_map import example_map
 
 from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
-from topo_spn.graph.examples import example_map
 from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.instance_spn import InstanceSPN
 from topo_spn.models.map_beliefs import MapBP
 from topo_spn.models.map_evidence import labels, map_evidence
 from topo_spn.models.novelty import NoveltyCalibration
-from topo_spn.models.template_config import SPNShape, TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
+from topo_spn.models.superseded import Superseded
+from topo_spn.models.template_config import TemplateConfig, TemplateConfigError, TrainingSettings, default_settings_path
 from topo_spn.models.template_data import mirrored_rows, place_graph
 from topo_spn.models.template_file import TemplateFileError
 from topo_spn.models.template_model import PACKING_DRIFT, TemplateModel, TemplateModelError
@@ -121,10 +122,10 @@ def cycle_map(categories: tuple[str, ...]) -> TopoMap:
 
 def test_template_spn_shape_follows_the_category_set() -> None:
     """max(5, C) sums and input mixtures unless set: 5 for thesis4 (+UN), 11 for cold10 + UN."""
-    shape = SPNShape()
+    shape = TemplateConfig().spn
     assert shape.for_categories(4)["num_sums"] == 5 and shape.for_categories(5)["num_input_mixtures"] == 5
     assert shape.for_categories(11)["num_sums"] == 11 and shape.for_categories(11)["num_input_mixtures"] == 11
-    assert SPNShape(num_sums=3).for_categories(11)["num_sums"] == 3
+    assert replace(shape, num_sums=3).for_categories(11) == {**shape.for_categories(11), "num_sums": 3}
     maps = [cycle_map(("DW", "CR", "1PO", "2PO", "LO", "LAB", "BA", "KT", "MR", "UT"))]
     trained = TemplateModel.train(maps, replace(FAST, calibration_folds=0, templates=("pair", "singleton")), progress=False)
     assert trained.spns["pair"].config.num_sums == 10 and trained.spns["pair"].config.num_input_mixtures == 10
@@ -320,6 +321,32 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
     assert compared >= len(revisions) // 2
 
 
+def test_bp_state_carried_across_revisions_adds_up_to_its_messages(model, floors) -> None:
+    """The totals BP keeps in place from one revision to the next (dissolved occurrences'
+    messages taken out, exponents re-weighed where alphas or evidence changed) equal the
+    unaries plus every counted message times the exponent a fresh count gives it."""
+    model.clear_cache()
+    floor = floors[4]
+    revisions = list(growing_revisions(floor, np.random.default_rng(5), first=len(floor) - 10))
+    for revision in revisions:
+        lam = model.evidence(revision)
+        lam[np.random.default_rng(revision.revision + 1).random(len(revision)) < 0.4] = 1.0
+        model.infer(revision, evidence=lam)
+    structure = model._structure(revisions[-1], None, 0)
+    assert structure.updates == len(revisions) - 1
+    bp = structure.map_bp(model)
+    state = bp._state
+    lam_t = torch.from_numpy(lam).to(torch.float32)[None]
+    clamped = torch.cat([torch.from_numpy((lam == 1).sum(axis=1) == 1) & torch.from_numpy(((lam == 0) | (lam == 1)).all(axis=1)), torch.zeros(1, dtype=torch.bool)])[None]
+    expected = torch.cat([bp.log_unary, torch.zeros(1, bp.log_unary.shape[1])])[None].clone()
+    for f, mu, exponent, counted in zip(bp._factors, state.log_mu, state.exponent, state.counted):
+        fresh = f.exponents(clamped, torch.zeros_like(clamped), model.config.bp)[..., 0, 0]  # no soft rows here
+        torch.testing.assert_close(exponent[:, counted], fresh[:, counted])
+        expected.index_add_(1, f.index.flatten(), (exponent[..., None, None] * mu).flatten(1, 2))
+    torch.testing.assert_close(state.total[:, :-1], expected[:, :-1], atol=1e-4, rtol=0)
+    torch.testing.assert_close(state.lam, lam_t)
+
+
 def test_warm_bp_recomputes_only_what_the_evidence_change_touches(model, floors) -> None:
     topo_map = floors[4]
     lam = torch.from_numpy(model.evidence(topo_map)).to(torch.float32)[None]
@@ -395,3 +422,26 @@ def test_a_soft_calibration_ranks_maps_whose_evidence_is_all_soft(floors, tmp_pa
     path = tmp_path / "soft.tspn"
     model.save(path)
     np.testing.assert_array_equal(TemplateModel.load(path).soft_calibration.reference, model.soft_calibration.reference)
+
+
+def test_inference_asked_to_stop_is_abandoned_and_the_next_query_is_unaffected(model, floors) -> None:
+    """``should_stop`` is asked between the steps and before every BP update: saying yes at
+    any of them raises Superseded; the next query (warm caches left by the abandoned one)
+    answers exactly as a model that never saw the abandoned map."""
+    topo_map = floors[3]
+    lam = model.evidence(topo_map)
+    lam[::4] = 1.0
+    model.clear_cache()
+    expected = model.infer(topo_map, evidence=lam)
+    asked = []
+    model.infer(topo_map, evidence=lam, should_stop=lambda: asked.append(1) and False)
+    assert len(asked) >= 3  # after the partitions, after the instance SPN, every BP update
+    for stop_at in range(len(asked)):
+        model.clear_cache()
+        calls = iter(range(len(asked) + 1))
+        with pytest.raises(Superseded):
+            model.infer(topo_map, evidence=lam, should_stop=lambda: next(calls) == stop_at)
+        again = model.infer(topo_map, evidence=lam)
+        np.testing.assert_allclose(again.marginals, expected.marginals, atol=5e-3)
+        np.testing.assert_array_equal(again.mpe, expected.mpe)
+        assert again.log_likelihood == pytest.approx(expected.log_likelihood, abs=1e-5)

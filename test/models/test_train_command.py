@@ -8,11 +8,11 @@ import os
 
 import pytest
 import torch
+from fixtures.example_map import example_map
 
 from topo_spn.cli import main
 from topo_spn.data.synth import generate_floors, write_floors
 from topo_spn.graph.categories import load_category_set
-from topo_spn.graph.examples import example_map
 from topo_spn.models.loading import ModelLoadError, load_model
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel

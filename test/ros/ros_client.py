@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from rclpy.node import Node
+from topo_spn_msgs.msg import TopologicalMap
 
 from topo_spn.data.grid import OccupancyGrid
+from topo_spn.ros.qos import LATCHED, STREAM
 
 
 class Client:
@@ -65,3 +69,31 @@ def grid_msg(grid: OccupancyGrid) -> OccupancyGridMsg:
     msg.info.origin.orientation.w = 1.0
     msg.data = grid.data.reshape(-1).tolist()
     return msg
+
+
+def pose_msg(x: float, y: float, quaternion: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)) -> PoseWithCovarianceStamped:
+    """An AMCL pose at (x, y), turned by ``quaternion`` (x, y, z, w)."""
+    msg = PoseWithCovarianceStamped()
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion
+    return msg
+
+
+class MapperTopics(NamedTuple):
+    """A test's ends of a topo_mapper's topics: the maps and /diagnostics it published so
+    far, and publishers of its grid and pose inputs."""
+
+    maps: list[Any]
+    diagnostics: list[Any]
+    grids: Any
+    poses: Any
+
+
+def mapper_topics(client: Client) -> MapperTopics:
+    return MapperTopics(
+        client.collect(TopologicalMap, "/topo_map", LATCHED),
+        client.collect(DiagnosticArray, "/diagnostics", 10),
+        client.node.create_publisher(OccupancyGridMsg, "/map", LATCHED),
+        client.node.create_publisher(PoseWithCovarianceStamped, "/amcl_pose", STREAM),
+    )

@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 import pytest
+from fixtures.example_map import example_map
 
 from topo_spn.data.msg_types import semantic_map_from_msg
-from topo_spn.graph.examples import example_map
 from topo_spn.graph.topo_map import Place, TopoMap, maps_close
 from topo_spn.models.loading import Beliefs
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg, topo_map_to_msg

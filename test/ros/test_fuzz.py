@@ -14,20 +14,19 @@ import numpy as np
 import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from fixtures.example_map import example_map
 from nav_msgs.msg import OccupancyGrid
 from processes import process_group
-from ros_client import Client, latest_stat, publish_each_until_rejected
+from ros_client import Client, latest_stat, mapper_topics, pose_msg, publish_each_until_rejected
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
-from topo_spn.graph.examples import example_map
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.ros.conversions import topo_map_to_msg
-from topo_spn.ros.qos import LATCHED, STREAM
+from topo_spn.ros.qos import LATCHED
 from topo_spn.spn.learning import FitConfig
 
 
@@ -128,14 +127,6 @@ def _grid(resolution: float = 0.05, origin: tuple[float, float] = (-2.0, -2.0), 
     return msg
 
 
-def _pose(x: float, y: float, quaternion=(0.0, 0.0, 0.0, 1.0)) -> PoseWithCovarianceStamped:
-    msg = PoseWithCovarianceStamped()
-    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = quaternion
-    return msg
-
-
 def test_topo_mapper_survives_hostile_grids_and_poses(ros_env):
     wrong_size = _grid()
     wrong_size.info.width = 81
@@ -146,24 +137,21 @@ def test_topo_mapper_survives_hostile_grids_and_poses(ros_env):
         _grid(quaternion=(0.7071, 0.0, 0.0, 0.7071)), wrong_size,
     ]
     bad_poses = [
-        _pose(math.nan, 0.0), _pose(1e300, 0.0), _pose(0.0, 0.0, (0.0, 0.0, 0.0, 0.0)),
-        _pose(0.0, 0.0, (0.7071, 0.0, 0.0, 0.7071)), _pose(0.0, 0.0, (math.nan, 0.0, 0.0, 1.0)),
+        pose_msg(math.nan, 0.0), pose_msg(1e300, 0.0), pose_msg(0.0, 0.0, (0.0, 0.0, 0.0, 0.0)),
+        pose_msg(0.0, 0.0, (0.7071, 0.0, 0.0, 0.7071)), pose_msg(0.0, 0.0, (math.nan, 0.0, 0.0, 1.0)),
     ]
     with process_group(ros_env) as group:
         mapper = group.start_python("-m", "topo_spn.ros.mapper_node", "--ros-args", "-p", "diagnostics_period:=0.1")
         client = Client()
         try:
-            maps = client.collect(TopologicalMap, "/topo_map", LATCHED)
-            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
-            grids = client.node.create_publisher(OccupancyGrid, "/map", LATCHED)
-            poses = client.node.create_publisher(PoseWithCovarianceStamped, "/amcl_pose", STREAM)
+            maps, diagnostics, grids, poses = mapper_topics(client)
             client.spin_until(lambda: grids.get_subscription_count() > 0 and poses.get_subscription_count() > 0, 30, "subscriptions")
             publish_each_until_rejected(client, grids, diagnostics, bad_grids, "inputs_rejected")
             grids.publish(_grid())
             client.spin_until(lambda: latest_stat(diagnostics, "grids_received") > len(bad_grids), 20, "the good grid")
             publish_each_until_rejected(client, poses, diagnostics, bad_poses, "inputs_rejected")
             while not maps:  # a good pose in the good grid: the mapper maps again
-                poses.publish(_pose(0.0, 0.0))
+                poses.publish(pose_msg(0.0, 0.0))
                 client.spin_until(lambda: bool(maps) or latest_stat(diagnostics, "poses_received") > len(bad_poses) + 20, 5, "a map")
         finally:
             client.close()

@@ -8,6 +8,7 @@ import time
 from typing import Any
 
 import numpy as np
+from fixtures.example_map import example_map
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from processes import process_group
@@ -17,7 +18,6 @@ from test_inference_node import _bad_messages, _publish_until_answered, _start_n
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 from topo_spn_msgs.srv import Infer, LoadModel
 
-from topo_spn.graph.examples import example_map
 from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.qos import LATCHED
 

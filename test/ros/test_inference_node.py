@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
+from fixtures.example_map import example_map
 from processes import process_group, run_python
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -22,8 +23,7 @@ from topo_spn.data.growing import growing_revisions
 from topo_spn.data.msg_types import semantic_map_from_msg
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
-from topo_spn.graph.examples import example_map
-from topo_spn.graph.topo_map import TopoMap, disjoint_union
+from topo_spn.graph.topo_map import Place, TopoMap, disjoint_union
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.ros.conversions import topo_map_to_msg
@@ -159,11 +159,14 @@ def _bad_messages() -> dict[str, TopologicalMap]:
     empty = topo_map_to_msg(TopoMap(example_map().categories))
     evidence = topo_map_to_msg(example_map())
     evidence.place_evidence = array.array("f", [0.5, 0.5, 0.0])
+    other_categories = TopoMap(("CR", "DW"))
+    other_categories.add_place(Place(1, 0.0, 0.0, category="CR"))
     return {
         "unknown place 404": bad_edge,
         "non-finite position": nan,
         "no places": empty,
         "place_evidence 3 values for 7 places x 4": evidence,
+        "the map's categories ['CR', 'DW'] are not the model's": topo_map_to_msg(other_categories),  # the model's message
     }
 
 
@@ -259,3 +262,33 @@ def test_topo_spn_run_starts_both_nodes_in_one_process(ros_env, model_path):
         finally:
             client.close()
         assert runner.poll() is None
+
+
+def test_a_slow_map_is_abandoned_for_the_newer_one(ros_env, model_path, maps):
+    """A large map partitioned afresh takes seconds; a small map published just after it is
+    answered without waiting for them: the large one is abandoned (counted on
+    /diagnostics), and the node goes on answering."""
+    slow = disjoint_union([maps[4 + i % 5] for i in range(60)])
+    with process_group(ros_env) as group:
+        _start_node(group, f"model_path:={model_path}", "publish_markers:=false")
+        client = Client()
+        try:
+            answers = client.collect(SemanticMap, "/semantic_map", LATCHED)
+            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
+            publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
+            warm_up = topo_map_to_msg(maps[0])
+            warm_up.revision = 1
+            _publish_until_answered(client, publisher, warm_up, answers)
+            big, small = topo_map_to_msg(slow), topo_map_to_msg(maps[1])
+            big.revision, small.revision = 2, 3
+            publisher.publish(big)
+            deadline = time.monotonic() + 0.5  # delivered, and the worker well into it
+            while time.monotonic() < deadline:
+                client.executor.spin_once(timeout_sec=0.05)
+            publisher.publish(small)
+            client.spin_until(lambda: any(a.map_revision == 3 for a in answers), 60, "beliefs of the newer map")
+            client.spin_until(lambda: latest_stat(diagnostics, "maps_abandoned") >= 1, 10, "the abandoned map on /diagnostics")
+        finally:
+            client.close()
+    assert 2 not in {a.map_revision for a in answers}, "the superseded map was answered"
+    assert len(next(a for a in answers if a.map_revision == 3).place_ids) == len(maps[1])

@@ -10,7 +10,9 @@ import torch
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from processes import process_group, run_python
-from ros_client import Client, grid_msg
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from ros_client import Client, grid_msg, latest_stat, mapper_topics, pose_msg
 from topo_spn_msgs.msg import TopologicalMap
 
 from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples, save_place_classifier
@@ -47,7 +49,6 @@ def test_replayed_floor_is_mapped_into_places_and_placeholders(ros_env, floor_ba
     with process_group(ros_env) as group:
         mapper = group.start_python(
             "-m", "topo_spn.ros.mapper_node", "--ros-args", "--params-file", CONFIG, "-p", "label_visited_from_rooms:=true",
-            "-p", "min_update_distance:=0.3",  # fewer updates: the node keeps up on a loaded machine
         )
         client = Client()
         try:
@@ -110,6 +111,47 @@ def test_bad_grid_is_rejected_and_the_node_keeps_mapping(ros_env, floor_bag):
     assert "ignored an occupancy grid: grid data has 7 values for 10 x 10" in group_err
 
 
+def test_min_update_distance_set_at_run_time_thins_the_next_poses(ros_env, floor_bag):
+    """The parameter is the mapper's MapperConfig.min_update_distance and may change while
+    mapping: a pose nearer than it to the last mapped one is dropped, one beyond it mapped."""
+    floor, _ = floor_bag
+    xy = floor.poses[:, 1:3]
+    start = pose_msg(*map(float, xy[0]))
+    far = pose_msg(*map(float, next(p for p in xy if np.hypot(*(p - xy[0])) >= 2.0)))
+    with process_group(ros_env) as group:
+        mapper = group.start_python("-m", "topo_spn.ros.mapper_node", "--ros-args", "-p", "diagnostics_period:=0.1")
+        client = Client()
+        try:
+            maps, diagnostics, grids, poses = mapper_topics(client)
+            setter = client.node.create_client(SetParameters, "/topo_mapper/set_parameters")
+            client.spin_until(lambda: poses.get_subscription_count() > 0, 20, "the mapper's pose subscription")
+            grids.publish(grid_msg(floor.grid))
+            deadline = time.monotonic() + 20
+            while not maps and time.monotonic() < deadline:
+                poses.publish(start)
+                client.executor.spin_once(timeout_sec=0.25)
+            client.spin_until(lambda: len(maps) > 0, 5, "the first map")
+
+            def set_distance(value: float) -> None:
+                parameter = Parameter(name="min_update_distance", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+                future = setter.call_async(SetParameters.Request(parameters=[parameter]))
+                client.spin_until(future.done, 20, "set_parameters")
+                assert future.result().results[0].successful, future.result().results[0].reason
+
+            set_distance(10.0)
+            revision, received = maps[-1].revision, latest_stat(diagnostics, "poses_received")
+            poses.publish(far)
+            client.spin_until(lambda: latest_stat(diagnostics, "poses_received") > received, 20, "the far pose received")
+            client.executor.spin_once(timeout_sec=0.5)
+            assert maps[-1].revision == revision, "a pose nearer than min_update_distance is not mapped"
+            set_distance(0.5)
+            poses.publish(far)
+            client.spin_until(lambda: maps[-1].revision > revision, 20, "the map of the far pose")
+        finally:
+            client.close()
+        assert mapper.poll() is None
+
+
 def test_invalid_parameter_is_refused_with_the_reason(ros_env):
     result = run_python(ros_env, "-m", "topo_spn.ros.mapper_node", "--ros-args", "-p", "place_separation:=-1.0")
     assert result.returncode != 0
@@ -154,7 +196,7 @@ def test_places_get_evidence_from_the_classifier_without_room_annotations(ros_en
     with process_group(ros_env) as group:
         mapper = group.start_python(
             "-m", "topo_spn.ros.mapper_node", "--ros-args", "--params-file", CONFIG,
-            "-p", f"classifier_model_path:={classifier_path}", "-p", "min_update_distance:=0.3",
+            "-p", f"classifier_model_path:={classifier_path}",
         )
         client = Client()
         try:

@@ -8,14 +8,15 @@ TOPIC`, which prints the message as YAML), and a lister (`topo-spn inspect`, wha
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import pytest
 import yaml
+from fixtures.example_map import example_map
 from processes import process_group, run_python
 
-from topo_spn.graph.examples import example_map
-
 TOPIC = "/roundtrip/topo_map"
+PUBLISHER = str(Path(__file__).resolve().parents[1] / "fixtures" / "publish_example.py")
 
 
 def _expected_fields() -> dict:
@@ -60,7 +61,7 @@ def _assert_same(received, expected, path: str = "msg") -> None:
 
 def test_topological_map_arrives_intact_in_another_process(ros_env):
     with process_group(ros_env) as group:
-        publisher = group.start_python("-m", "topo_spn.ros.publish_example", "--topic", TOPIC)
+        publisher = group.start_python(PUBLISHER, "--topic", TOPIC)
         echo = run_python(ros_env, "-m", "topo_spn.cli", "inspect", TOPIC, "--count", "1", "--timeout", "20")
         assert publisher.poll() is None, "publisher died"
     assert echo.returncode == 0, echo.stderr
@@ -76,7 +77,7 @@ def test_topological_map_arrives_intact_in_another_process(ros_env):
 
 def test_graph_api_lists_the_topic_with_its_type(ros_env):
     with process_group(ros_env) as group:
-        group.start_python("-m", "topo_spn.ros.publish_example", "--topic", TOPIC)
+        group.start_python(PUBLISHER, "--topic", TOPIC)
         deadline = time.monotonic() + 30
         listing = ""
         while time.monotonic() < deadline:

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from fixtures.example_map import example_map
 from processes import process_group, run_python
 from ros_client import Client
 from rosbags.rosbag2 import Reader
@@ -18,7 +19,6 @@ from std_msgs.msg import String
 from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.data.sequence import Room, Sequence
-from topo_spn.graph.examples import example_map
 from topo_spn.graph.topo_map import maps_close
 from topo_spn.ros.qos import LATCHED
 from topo_spn.ros.record import BagRecorder

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print(f"wrote {len(paths)} {args.storage} bag(s) to {args.out}")
     if args.figure:
-        from topo_spn.data.synth_figure import draw_floors
+        from topo_spn.viz.synthetic_floors import draw_floors
 
         floors = [generate_floor(args.seed, floor=i) for i in range(min(args.floors, _FIGURE_FLOORS))]
         print(f"drew {len(floors)} floor(s) into {draw_floors(floors, args.figure)}")

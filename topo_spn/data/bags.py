@@ -157,7 +157,7 @@ def _write_bag(
         put(ROOMS_TOPIC, mt.rooms_to_msg(typestore, seq.rooms, t_first))
         for t, x, y, yaw in poses:
             put(POSE_TOPIC, mt.pose_to_msg(typestore, t, x, y, yaw))
-        put(TOPO_MAP_TOPIC, mt.topo_map_to_msg(typestore, seq.topo_map, t_last))
+        put(TOPO_MAP_TOPIC, mt.topo_map_to_bag_msg(typestore, seq.topo_map, t_last))
 
 
 # ---------------------------------------------------------------------- reading

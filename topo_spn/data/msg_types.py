@@ -189,7 +189,7 @@ def topo_map_fields(topo_map: TopoMap) -> dict[str, Any]:
     }
 
 
-def topo_map_to_msg(typestore: Typestore, topo_map: TopoMap, t: float = 0.0) -> Any:
+def topo_map_to_bag_msg(typestore: Typestore, topo_map: TopoMap, t: float = 0.0) -> Any:
     """TopologicalMap message of a map (rosbags)."""
     return typestore.types[TOPOLOGICAL_MAP](header=header(typestore, t), **topo_map_fields(topo_map))
 

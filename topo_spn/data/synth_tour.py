@@ -71,7 +71,7 @@ def _excursion(
         core = Rect(cx, core.y0, cx, core.y1)
     if core.height < _MIN_LOOP_SIDE:
         core = Rect(core.x0, cy, core.x1, cy)
-    loop = _dedupe(core.polygon())
+    loop = _without_repeats(core.polygon())
     first = int(np.argmin(np.linalg.norm(loop - entry, axis=1)))
     loop = np.roll(loop, -first, axis=0)
     if len(loop) > 1:
@@ -79,7 +79,7 @@ def _excursion(
     return [foot, door, entry, *loop, entry, door, foot]
 
 
-def _dedupe(points: np.ndarray) -> np.ndarray:
+def _without_repeats(points: np.ndarray) -> np.ndarray:
     """Points without consecutive repeats (a collapsed loop's corners coincide)."""
     keep = np.ones(len(points), dtype=bool)
     keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9
@@ -89,7 +89,7 @@ def _dedupe(points: np.ndarray) -> np.ndarray:
 def sample_poses(waypoints: np.ndarray, speed: float, turn_rate: float, rate: float) -> np.ndarray:
     """Poses [T, 4] (t, x, y, yaw) at ``rate`` Hz from t = 0: drive each leg at ``speed``
     (m/s) facing along it, turn on the spot at ``turn_rate`` (rad/s) between legs."""
-    points = _dedupe(np.asarray(waypoints, dtype=np.float64))
+    points = _without_repeats(np.asarray(waypoints, dtype=np.float64))
     legs = np.diff(points, axis=0)
     lengths = np.linalg.norm(legs, axis=1)
     headings = np.arctan2(legs[:, 1], legs[:, 0])

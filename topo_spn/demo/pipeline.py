@@ -35,12 +35,12 @@ from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, Recording, evaluat
 from topo_spn.errors import TopoSpnError
 from topo_spn.graph.categories import load_category_set
 from topo_spn.mapping.classifier_evidence import held_out_classifier_evidence
-from topo_spn.mapping.figure import draw_mapped_floor
 from topo_spn.mapping.offline import map_sequence_offline
 from topo_spn.models.loading import load_model
 from topo_spn.models.template_config import TemplateConfig
 from topo_spn.models.template_model import TemplateModel
 from topo_spn.spn.learning import FitConfig
+from topo_spn.viz.mapped_floor import draw_mapped_floor
 
 
 LABEL_SOURCES = ("classifier", "rooms")

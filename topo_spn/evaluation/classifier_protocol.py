@@ -33,6 +33,7 @@ from topo_spn.data.sequence import Sequence as Recording
 from topo_spn.data.cold import iter_cold_sequences
 from topo_spn.evaluation.data import DataSetting, EvalMap
 from topo_spn.evaluation.errors import EvaluationError
+from topo_spn.evaluation.report import score_cell
 from topo_spn.evaluation.runner import in_data_setting
 from topo_spn.evaluation.splits import Split, make_splits
 from topo_spn.graph.categories import load_category_set
@@ -151,7 +152,7 @@ class Pooled:
         return dict(out)
 
 
-def evaluate_fold(split: Split, maps: dict[str, ScannedMap], training: TrainingSettings,
+def evaluate_classifier_fold(split: Split, maps: dict[str, ScannedMap], training: TrainingSettings,
                   classifier: ClassifierConfig, progress: bool = False) -> Pooled:
     """Train on ``split.train``, score every test map (``maps`` by evaluation map name)."""
     models = FoldModels.train([maps[m.name] for m in split.train], training, classifier, progress)
@@ -197,7 +198,7 @@ def run_classifier_evaluation(
     for group in groups:
         pooled = Pooled()
         for split in make_splits(group, eval_maps):
-            outcome = evaluate_fold(split, by_name, training, classifier, progress)
+            outcome = evaluate_classifier_fold(split, by_name, training, classifier, progress)
             folds[split.name] = outcome.scores(categories)
             pooled.extend(outcome)
         pooled_groups[group] = pooled.scores(categories)
@@ -215,14 +216,10 @@ def format_classifier_report(report: ClassifierReport) -> str:
             lines.append(f"{'method':20s} {'acc':>6s} {'macro':>6s} {'NLL':>6s} {'ECE':>6s}  "
                          + " ".join(f"{c:>6s}" for c in report.categories))
             for method, s in methods.items():
-                recall = " ".join(f"{_cell(s.accuracy.per_class[c]):>6s}" for c in report.categories)
+                recall = " ".join(f"{score_cell(s.accuracy.per_class[c]):>6s}" for c in report.categories)
                 lines.append(f"{method:20s} {s.accuracy.overall:6.3f} {s.accuracy.macro:6.3f} {s.nll:6.3f} "
                              f"{s.ece:6.3f}  {recall}")
             counts = next(iter(methods.values())).accuracy.counts
             per_class = " ".join(f"{counts[c]:>6d}" for c in report.categories)
             lines.append(f"{'(places)':20s} {sum(counts.values()):6d} {'':27s}{per_class}")
     return "\n".join(lines).lstrip("\n")
-
-
-def _cell(value: float) -> str:
-    return "  -  " if np.isnan(value) else f"{value:.3f}"

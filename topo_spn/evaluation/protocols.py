@@ -87,14 +87,14 @@ class QueryBatch:
     corrupted: np.ndarray | None = None  # [B, N] bool
 
 
-def _clamped(m: EvalMap) -> np.ndarray:
+def _truth_evidence(m: EvalMap) -> np.ndarray:
     """[N, C] evidence with every labelled place clamped, unlabelled ones unknown."""
     return label_evidence(m.truth, len(m.categories))
 
 
 def _hidden(m: EvalMap, scored: np.ndarray) -> QueryBatch:
     """The query that hides the ``scored`` places [B, N] and clamps every other one."""
-    return QueryBatch(np.where(scored[..., None], 1.0, _clamped(m)[None]), scored)
+    return QueryBatch(np.where(scored[..., None], 1.0, _truth_evidence(m)[None]), scored)
 
 
 def _favouring(

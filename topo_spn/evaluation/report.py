@@ -12,7 +12,8 @@ from topo_spn.evaluation.errors import EvaluationError
 from topo_spn.evaluation.runner import EvaluationReport
 
 
-def _cell(value: float) -> str:
+def score_cell(value: float | None) -> str:
+    """A score in a text table: three decimals, ``-`` where there is none (None or NaN)."""
     return "  -  " if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3f}"
 
 
@@ -27,7 +28,7 @@ def format_report(report: EvaluationReport) -> str:
             lines.append(f"\n{group} | {key}: accuracy on scored places")
             lines.append(f"{'method':22s} {'overall':>7s} {'macro':>7s} " + " ".join(f"{c:>7s}" for c in report.categories))
             for method, acc in results[key].items():
-                cells = [_cell(acc["overall"]), _cell(acc["macro"])] + [_cell(acc["per_class"][c]) for c in report.categories]
+                cells = [score_cell(acc["overall"]), score_cell(acc["macro"])] + [score_cell(acc["per_class"][c]) for c in report.categories]
                 lines.append(f"{method:22s} " + " ".join(f"{c:>7s}" for c in cells))
             first = next(iter(results[key].values()))
             lines.append(f"{'(places scored)':22s} {sum(first['counts'].values()):>7d} {'':>7s} "
@@ -37,13 +38,13 @@ def format_report(report: EvaluationReport) -> str:
             lines.append(f"\n{group} | novelty AUROC, real vs swapped maps")
             lines.append(f"{'method':22s} " + " ".join(f"{k.removeprefix('novelty '):>10s}" for k in novelty_keys))
             for method in results[novelty_keys[0]]:
-                lines.append(f"{method:22s} " + " ".join(f"{_cell(results[k][method]['auroc']):>10s}" for k in novelty_keys))
+                lines.append(f"{method:22s} " + " ".join(f"{score_cell(results[k][method]['auroc']):>10s}" for k in novelty_keys))
             lines.append(f"{'(maps)':22s} " + " ".join(f"{next(iter(results[k].values()))['maps']:>10d}" for k in novelty_keys))
     if report.ceilings:
         lines.append(f"\n{report.data or 'maps'} | neighbour-set oracle (in-sample ceiling of decisions from the neighbours' classes)")
         lines.append(f"{'building':22s} {'overall':>7s} {'macro':>7s} " + " ".join(f"{c:>7s}" for c in report.categories))
     for building, acc in report.ceilings.items():
-        cells = [_cell(acc["overall"]), _cell(acc["macro"])] + [_cell(acc["per_class"][c]) for c in report.categories]
+        cells = [score_cell(acc["overall"]), score_cell(acc["macro"])] + [score_cell(acc["per_class"][c]) for c in report.categories]
         lines.append(f"{building:22s} " + " ".join(f"{c:>7s}" for c in cells))
     return "\n".join(lines).lstrip("\n")
 

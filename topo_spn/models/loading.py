@@ -19,6 +19,7 @@ import numpy as np
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.errors import ModelError
 from topo_spn.models.registry import get_method, method_names
+from topo_spn.models.superseded import StopCheck
 
 METHODS: tuple[str, ...] = method_names()
 """The built-in methods (the node's ``method`` choices); :func:`load_model` also accepts
@@ -55,8 +56,14 @@ class InferenceModel(Protocol):
     def categories(self) -> tuple[str, ...]:
         """The categories of :attr:`Beliefs.marginals`, in order."""
 
-    def infer(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0) -> Beliefs:
-        """Beliefs of every place; methods without partitions or randomness ignore ``partitions``/``seed``."""
+    def infer(
+        self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0, should_stop: StopCheck | None = None
+    ) -> Beliefs:
+        """Beliefs of every place; methods without partitions or randomness ignore ``partitions``/``seed``.
+        ``should_stop`` (optional) may end the work with :class:`~topo_spn.models.superseded.Superseded`
+        (a method whose inference is one short pass may never ask it).
+        A map of another category set than :attr:`categories` raises
+        :class:`~topo_spn.models.map_evidence.CategoryMismatchError` (the node refuses it with that message)."""
 
 
 LoadedModel = InferenceModel  # the name the inference node imports

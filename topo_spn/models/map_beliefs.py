@@ -102,6 +102,7 @@ class BPSettings:
 
     strength: float = 1.0
     clamped_strength: float = 3.0
+    soft_strength: float = 1.0
     unary_floor: float = 0.01
     iterations: int = 30
     damping: float = 0.5
@@ -110,7 +111,7 @@ class BPSettings:
     def __post_init__(self) -> None:
         if not 0 <= self.unary_floor < 1:
             raise ValueError(f"unary_floor must be in [0, 1), got {self.unary_floor!r}")
-        for name in ("strength", "clamped_strength"):
+        for name in ("strength", "clamped_strength", "soft_strength"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and np.isfinite(value)):
                 raise ValueError(f"{name} must be positive, got {value!r}")
@@ -136,12 +137,16 @@ class _Factors:
         """The occurrences where ``keep`` [n] is true."""
         return replace(self, index=self.index[keep], filled=self.filled[keep], alpha=self.alpha[keep])
 
-    def exponents(self, clamped: Tensor, clamped_strength: float) -> Tensor:
-        """[B, n, 1, 1] message exponents under ``clamped`` [B, N + 1]: ``alpha`` scaled from 1
-        (no other place observed) up to ``clamped_strength`` (all observed) by the share of
-        the occurrence's filled slots whose places are clamped."""
-        share = (clamped[:, self.index] & self.filled).sum(dim=2) / self.filled.sum(dim=1)  # [B, n]
-        return self.alpha[None] * (1 + (clamped_strength - 1) * share.to(self.alpha.dtype))[..., None, None]
+    def exponents(self, clamped: Tensor, soft: Tensor, settings: BPSettings) -> Tensor:
+        """[B, n, 1, 1] message exponents under ``clamped`` and ``soft`` [B, N + 1] (one-hot
+        and likelihood evidence): ``alpha`` scaled from 1 (no place of the occurrence with
+        evidence) towards ``clamped_strength`` by the share of its filled slots whose places
+        are clamped, and towards ``soft_strength`` by the share with soft evidence."""
+        filled = self.filled.sum(dim=1)
+        clamped_share = (clamped[:, self.index] & self.filled).sum(dim=2) / filled  # [B, n]
+        soft_share = (soft[:, self.index] & self.filled).sum(dim=2) / filled
+        scale = 1 + (settings.clamped_strength - 1) * clamped_share + (settings.soft_strength - 1) * soft_share
+        return self.alpha[None] * scale.to(self.alpha.dtype)[..., None, None]
 
     def messages(self, log_cavity: Tensor) -> Tensor:
         """Normalised log factor-to-place messages [B, n, |T|, C] from log cavity messages of
@@ -303,6 +308,7 @@ class MapBP:
         lam = lam.to(self.log_unary.dtype)
         log_lam = torch.cat([lam.log(), torch.zeros(batch, 1, c, dtype=lam.dtype)], dim=1)  # [B, N + 1, C]; row N: PAD
         clamped = torch.cat([_clamped(lam), torch.zeros(batch, 1, dtype=torch.bool)], dim=1)  # [B, N + 1]
+        soft = torch.cat([~(lam == 1).all(dim=2), torch.zeros(batch, 1, dtype=torch.bool)], dim=1) & ~clamped
         fixed = clamped.all(dim=0)  # clamped in every row: one-hot whatever reaches them
         fixed[n] = True  # PAD slots
         remember = batch == 1 and skip_clamped
@@ -313,7 +319,7 @@ class MapBP:
         for i, f in enumerate(self._factors):
             rows = torch.nonzero(dirty[f.index].any(dim=1) | state.stale[i])[:, 0]
             if rows.numel():
-                self._recount(state, i, rows, clamped, fixed, skip_clamped)
+                self._recount(state, i, rows, (clamped, soft), fixed, skip_clamped)
             touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
             touched[rows] = True
             active.append(state.counted[i] & (~state.known[i] | touched))
@@ -375,13 +381,13 @@ class MapBP:
             total=total,
         )
 
-    def _recount(self, state: _State, i: int, rows: Tensor, clamped: Tensor, fixed: Tensor, skip_clamped: bool) -> None:
+    def _recount(self, state: _State, i: int, rows: Tensor, evidence: tuple[Tensor, Tensor], fixed: Tensor, skip_clamped: bool) -> None:
         """Re-weigh group i's occurrences ``rows`` (their places' evidence or their alpha
-        changed): new exponents under ``clamped``, zero for those now skipped (every place
+        changed): new exponents under ``evidence`` (clamped, soft), zero for those now skipped (every place
         fixed), and ``total`` moved by what that changes in their counted messages."""
         f = self._factors[i]
         part = f.subset(rows)
-        exponent = part.exponents(clamped, self.settings.clamped_strength)[..., 0, 0]  # [B, r]
+        exponent = part.exponents(*evidence, self.settings)[..., 0, 0]  # [B, r]
         counted = ~fixed[part.index].all(dim=1) if skip_clamped else torch.ones(rows.shape[0], dtype=torch.bool)
         exponent = torch.where(counted, exponent, torch.zeros((), dtype=exponent.dtype))
         delta = (exponent - state.exponent[i][:, rows])[..., None, None] * state.log_mu[i][:, rows]

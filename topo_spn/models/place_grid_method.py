@@ -20,13 +20,16 @@ if TYPE_CHECKING:
 
 class PlaceGridInferenceModel(TrainedModelAdapter):
     """A place-grid model answering in :class:`Beliefs`; it has no per-place novelty (NaN)
-    and no partitions or randomness (``partitions``/``seed`` are ignored)."""
+    and no partitions or randomness (``partitions``/``seed`` are ignored); its inference is one
+    short pass, never abandoned (``should_stop`` is not asked)."""
 
     model: PlaceGridModel
     method: ClassVar[str] = "place_grid"
     model_class: ClassVar[type] = PlaceGridModel
 
-    def infer(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0) -> Beliefs:
+    def infer(
+        self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0, should_stop: StopCheck | None = None
+    ) -> Beliefs:
         r = self.model.infer(topo_map)
         nan = np.full(len(r.place_ids), math.nan)
         return Beliefs(r.place_ids, r.categories, r.probabilities, list(r.most_likely), nan, r.log_likelihood, r.novelty)

@@ -37,7 +37,7 @@ from torch import Tensor
 
 from topo_spn.config_files import find_config
 from topo_spn.graph.topo_map import Place, TopoMap
-from topo_spn.models.map_evidence import informed_places, label_evidence, observed_categories
+from topo_spn.models.map_evidence import category_permutation, informed_places, label_evidence, observed_categories
 from topo_spn.models.novelty import NoveltyCalibration
 from topo_spn.models.place_grid_projection import (
     OUTSIDE,
@@ -61,7 +61,7 @@ from topo_spn.spn import (
     SPN,
     Archive,
     FitConfig,
-    SPNConfig,
+    SPNShape,
     fit,
     read_archive,
     spn_from_state,
@@ -73,17 +73,10 @@ MODEL_KIND = "topo_spn.place_grid_model"
 MODEL_KIND_VERSION = 1
 
 
-@dataclass(frozen=True)
-class StructureConfig:
-    """The grid SPN's random-decomposition structure (see :class:`topo_spn.spn.SPNConfig`);
-    the number of variables (cells) and states (classes + unknown) follow from the data."""
-
-    depth: int | None = 3
-    num_decompositions: int = 4
-    num_subsets: int = 2
-    num_sums: int = 4
-    num_input_mixtures: int = 3
-    seed: int = 0
+GRID_SHAPE = SPNShape(depth=3, num_decompositions=4, num_sums=4, num_input_mixtures=3)
+"""The grid SPN's default random-decomposition structure (config/training/place_grid.yaml
+says how it was chosen); its variables (cells) and states (classes + unknown) follow from
+the grid and the data."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +86,8 @@ class PlaceGridConfig:
     Attributes:
         grid: rows, columns and resolution (thesis: 15 x 10 at 1.5 m).
         structure: the grid SPN's structure.
+        seed: seed of the grid SPN's structure and initial weights (files and settings keep
+            it in the ``structure`` section, beside the shape it seeds).
         fit: how the SPN is trained (``progress`` is set at run time).
         orientations: k of the rotation-invariant SPN; 1 is the plain grid SPN of the
             thesis' experiments.
@@ -102,13 +97,14 @@ class PlaceGridConfig:
     """
 
     grid: GridSpec = field(default_factory=GridSpec)
-    structure: StructureConfig = field(default_factory=StructureConfig)
+    structure: SPNShape = GRID_SHAPE
     fit: FitConfig = field(
         default_factory=lambda: FitConfig(method="soft_em", epochs=30, smoothing=1.0, batch_size=256, progress=False)
     )
     orientations: int = 1
     combine: Combine = "max"
     unknown: str = "UN"
+    seed: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.orientations, int) or isinstance(self.orientations, bool) or self.orientations < 1:
@@ -118,17 +114,22 @@ class PlaceGridConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "<dict>") -> PlaceGridConfig:
-        """From the YAML layout ``{grid: {...}, structure: {...}, fit: {...}, orientations,
+        """From the YAML layout ``{grid: {...}, structure: {..., seed}, fit: {...}, orientations,
         combine, unknown}``; unknown keys are errors (a typo must not fall back to a default)."""
-        sections = {"grid": GridSpec, "structure": StructureConfig, "fit": FitConfig}
+        sections = {"grid": GridSpec, "fit": FitConfig}
         data = as_mapping(data, source, PlaceGridError)
-        check_keys(data, {f.name for f in dataclasses.fields(cls)}, source, PlaceGridError)
+        check_keys(data, {f.name for f in dataclasses.fields(cls)} - {"seed"}, source, PlaceGridError)
         try:
             for name, kind in sections.items():
                 if name in data:
                     values = as_mapping(data[name], f"{source}: {name}", PlaceGridError)
                     check_keys(values, {f.name for f in dataclasses.fields(kind)} - {"progress"}, f"{source}: {name}", PlaceGridError)
                     data[name] = kind(**values, **({"progress": False} if kind is FitConfig else {}))
+            if "structure" in data:
+                values = as_mapping(data["structure"], f"{source}: structure", PlaceGridError)
+                check_keys(values, {f.name for f in dataclasses.fields(SPNShape)} | {"seed"}, f"{source}: structure", PlaceGridError)
+                data["seed"] = values.pop("seed", 0)
+                data["structure"] = dataclasses.replace(GRID_SHAPE, **values)
             return cls(**data)
         except (TypeError, ValueError) as exc:  # PlaceGridError included: add the source
             raise PlaceGridError(f"{source}: {exc}") from None
@@ -137,6 +138,7 @@ class PlaceGridConfig:
         """JSON/YAML-ready form (the model file stores it)."""
         data = dataclasses.asdict(self)
         data["fit"].pop("progress")
+        data["structure"]["seed"] = data.pop("seed")
         return data
 
 
@@ -273,7 +275,7 @@ class PlaceGridModel:
         if bad := [i for i, m in enumerate(maps) if tuple(m.categories) != categories]:
             raise PlaceGridError(f"maps {bad[:5]} have categories other than {list(categories)}")
         states = _cell_states(categories, config.unknown)
-        spn = SPN(SPNConfig(config.grid.num_cells, states.num_states, **dataclasses.asdict(config.structure)))
+        spn = SPN(config.structure.config(config.grid.num_cells, states.num_states, config.seed))
         lam = torch.as_tensor(np.stack([project_map(m, config.grid, states).evidence for m in maps]), dtype=spn.dtype)
         history = fit(spn, lam, dataclasses.replace(config.fit, progress=progress))
         model = cls(config, categories, spn, history, category_set=category_set)
@@ -352,7 +354,10 @@ class PlaceGridModel:
         ``evidence`` [N, C] (:attr:`categories` order, ``arrays()`` place order) replaces the
         map's own evidence: one-hot rows clamp, rows of ones are inferred, other rows are
         likelihoods. By default the shared rule of :mod:`topo_spn.models.map_evidence` applies.
+        A map of another category set raises :class:`~topo_spn.models.map_evidence.CategoryMismatchError`,
+        as the template model's :meth:`~topo_spn.models.template_model.TemplateModel.infer` does.
         """
+        category_permutation(tuple(topo_map.categories), self.categories)  # same category set?
         grids = self.project(topo_map, as_query=True)
         rows = place_rows(topo_map, self.states, as_query=True) if evidence is None else self._rows(evidence)
         answers = self._answer(grids, rows[None])

@@ -26,6 +26,7 @@ from topo_spn.models.errors import ModelError
 from topo_spn.models.instance_spn import MIXINGS
 from topo_spn.models.map_beliefs import BPSettings
 from topo_spn.spn.learning import FitConfig
+from topo_spn.spn.structure import SPNShape
 
 Beliefs = Literal["map", "partitions"]
 BELIEFS: tuple[Beliefs, ...] = ("map", "partitions")
@@ -35,40 +36,13 @@ class TemplateConfigError(ModelError, ValueError):
     """A training settings file or dict is malformed."""
 
 
-MIN_MIXTURES = 5  # sums and input mixtures of a template SPN for up to five categories
-
-
-@dataclass(frozen=True)
-class SPNShape:
-    """Structure of every template SPN (see :class:`topo_spn.spn.structure.SPNConfig`);
-    the number of variables and states come from the template and the categories.
-
-    ``num_sums`` and ``num_input_mixtures`` left at None follow the category set:
-    ``max(5, C)`` for C categories (:meth:`for_categories`). Why: an input mixture starts
-    peaked on one category (``topo_spn.spn.layers``), so with fewer mixtures than categories
-    some categories share one and the template cannot tell them apart. On COLD, 5 x 5 is
-    enough for the five classes of ``thesis4`` with UN kept (8 x 8 and 12 x 12 changed
-    cross-building accuracy by less than .01 at 1.5-3x the time), while the ten classes of
-    ``cold10`` at 5 x 5 never corrected a corrupted kitchen, lab, meeting room or bathroom
-    (docs/design.md, "Template SPNs").
-    """
-
-    depth: int | None = None
-    num_decompositions: int = 3
-    num_subsets: int = 2
-    num_sums: int | None = None
-    num_input_mixtures: int | None = None
-
-    def for_categories(self, num_categories: int) -> dict[str, int | None]:
-        """The shape fields for ``num_categories`` states, the rule filling what is None."""
-        default = max(MIN_MIXTURES, num_categories)
-        return {
-            "depth": self.depth,
-            "num_decompositions": self.num_decompositions,
-            "num_subsets": self.num_subsets,
-            "num_sums": default if self.num_sums is None else self.num_sums,
-            "num_input_mixtures": default if self.num_input_mixtures is None else self.num_input_mixtures,
-        }
+TEMPLATE_SHAPE = SPNShape(num_sums=None, num_input_mixtures=None)
+"""The template SPNs' default shape: sums and input mixtures follow the category set,
+``max(5, C)`` for C categories (:meth:`SPNShape.for_categories`). On COLD, 5 x 5 is enough for
+the five classes of ``thesis4`` with UN kept (8 x 8 and 12 x 12 changed cross-building
+accuracy by less than .01 at 1.5-3x the time), while the ten classes of ``cold10`` at 5 x 5
+never corrected a corrupted kitchen, lab, meeting room or bathroom (docs/design.md,
+"Template SPNs")."""
 
 
 @dataclass(frozen=True)
@@ -92,7 +66,7 @@ class TemplateConfig:
             each partition by how well it explains the evidence). The posterior weighting
             favours partitions that leave the unknown places in small templates, so it
             completes maps worse; see ``InstanceSPN.query`` and the README's evaluation.
-        spn: shape of the template SPNs.
+        spn: shape of the template SPNs (the seed of each is ``seed`` plus its index).
         fit: how each template SPN is trained (``progress`` is set at run time).
         seed: seed of training partitions and SPN structures.
         calibration_folds: the novelty calibration's per-place log-likelihoods come from
@@ -108,7 +82,7 @@ class TemplateConfig:
     beliefs: str = "map"
     bp: BPSettings = field(default_factory=BPSettings)
     mixing: str = "prior"
-    spn: SPNShape = field(default_factory=SPNShape)
+    spn: SPNShape = TEMPLATE_SHAPE
     fit: FitConfig = field(default_factory=lambda: FitConfig(method="soft_em", epochs=100, progress=False))
     seed: int = 0
     calibration_folds: int = 3
@@ -147,7 +121,7 @@ class TemplateConfig:
             if "spn" in data:
                 spn = as_mapping(data["spn"], f"{source}: model.spn")
                 check_keys(spn, {f.name for f in dataclasses.fields(SPNShape)}, f"{source}: model.spn")
-                data["spn"] = SPNShape(**spn)
+                data["spn"] = dataclasses.replace(TEMPLATE_SHAPE, **spn)
             if "bp" in data:
                 bp = as_mapping(data["bp"], f"{source}: model.bp")
                 check_keys(bp, {f.name for f in dataclasses.fields(BPSettings)}, f"{source}: model.bp")

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, ClassVar
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import Beliefs, TrainedModelAdapter
 from topo_spn.models.registry import TrainInputs, module_entry
+from topo_spn.models.superseded import StopCheck
 from topo_spn.models.template_config import TemplateConfig, TrainingSettings, default_settings_path
 from topo_spn.models.template_model import TemplateModel
 
@@ -23,8 +24,10 @@ class TemplateInferenceModel(TrainedModelAdapter):
     method: ClassVar[str] = "template"
     model_class: ClassVar[type] = TemplateModel
 
-    def infer(self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0) -> Beliefs:
-        r = self.model.infer(topo_map, partitions=partitions, seed=seed)
+    def infer(
+        self, topo_map: TopoMap, partitions: int | None = None, seed: int | None = 0, should_stop: StopCheck | None = None
+    ) -> Beliefs:
+        r = self.model.infer(topo_map, partitions=partitions, seed=seed, should_stop=should_stop)
         return Beliefs(r.place_ids, r.categories, r.marginals, r.most_likely(), r.place_novelty, r.log_likelihood, r.novelty)
 
 

@@ -39,16 +39,16 @@ from topo_spn.models.place_grid_baselines import CellPrior, neighbour_vote
 from topo_spn.models.place_grid_model import PlaceGridConfig, PlaceGridModel
 from topo_spn.models.place_grid_projection import LATENT, PlaceGrid, project_map
 from topo_spn.models.place_grid_rotation import rotate_map
-from topo_spn.report.figures import CompletionExample, MapUpdate
 from topo_spn.report.place_grid_tasks import (
     accuracy,
     block_mask,
     hidden_evidence,
     hide_categories,
     occlude,
-    random_mask,
+    random_cell_mask,
     swap_labels,
 )
+from topo_spn.viz.place_grid_figures import CompletionExample, MapUpdateExample
 
 SPLITS = ("training", "validation")
 
@@ -96,7 +96,7 @@ class FoldResult:
     novelty: dict[str, dict[str, dict[str, float]]]  # swap -> split -> {log_likelihood, auroc}
     rotation: dict[str, dict[str, dict[str, float]]]  # angle -> model -> {log_likelihood, accuracy}
     examples: dict[str, list[CompletionExample]] = field(default_factory=dict, repr=False)
-    updates: list[MapUpdate] = field(default_factory=list, repr=False)
+    updates: list[MapUpdateExample] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The numbers (figure material left out)."""
@@ -195,7 +195,7 @@ def _grid_completion(
     spec, states = model.config.grid, model.states
     makers: dict[str, Callable[[np.ndarray], np.ndarray]] = {
         "block": lambda values: block_mask(values, spec, experiment.block, states.empty, rng),
-        "random": lambda values: random_mask(spec.num_cells, experiment.random_fraction, rng),
+        "random": lambda values: random_cell_mask(spec.num_cells, experiment.random_fraction, rng),
     }
     scores: dict[str, dict[str, dict[str, float]]] = {}
     examples: list[CompletionExample] = []
@@ -301,7 +301,7 @@ def _rotation(
 
 def _updates(
     model: PlaceGridModel, topo_map: TopoMap, experiment: ExperimentConfig, rng: np.random.Generator
-) -> list[MapUpdate]:
+) -> list[MapUpdateExample]:
     """The map with a fraction of its categories hidden, and with all of them hidden."""
     shape = (model.config.grid.rows, model.config.grid.cols)
     updates = []
@@ -312,7 +312,7 @@ def _updates(
         query = hide_categories(topo_map, hidden)
         result = model.infer(query)
         updates.append(
-            MapUpdate(title, query, result.grid.image(), result.completed(query), result.cell_mpe.reshape(shape))
+            MapUpdateExample(title, query, result.grid.image(), result.completed(query), result.cell_mpe.reshape(shape))
         )
     return updates
 

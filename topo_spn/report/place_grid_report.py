@@ -10,14 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from topo_spn.models.place_grid_projection import CellStates
-from topo_spn.report.figures import (
+from topo_spn.report.place_grid_experiment import SPLITS, ExperimentConfig, FoldResult, summarise
+from topo_spn.viz.place_grid_figures import (
     plot_completion,
     plot_likelihood_curves,
     plot_map_update,
     plot_novelty,
     plot_rotation,
 )
-from topo_spn.report.place_grid_experiment import SPLITS, ExperimentConfig, FoldResult, summarise
 
 
 def write_report(results: Sequence[FoldResult], experiment: ExperimentConfig, out: Path) -> list[Path]:
@@ -58,7 +58,7 @@ def _mean_std(stats: dict[str, float]) -> tuple[float, float]:
     return stats["mean"], stats["std"]
 
 
-def _cell(stats: dict[str, float] | None, digits: int = 3) -> str:
+def _mean_std_cell(stats: dict[str, float] | None, digits: int = 3) -> str:
     return "-" if stats is None else f"{stats['mean']:.{digits}f} ± {stats['std']:.{digits}f}"
 
 
@@ -91,7 +91,7 @@ def markdown_summary(results: Sequence[FoldResult], summary: dict[str, Any], exp
             rows = []
             for method, cells in by_method.items():
                 per_fold = [f"{r.grid_completion[task][split][method]['place cells']:.3f}" for r in results]
-                rows.append([method, _cell(cells["all cells"]), _cell(cells["place cells"]), *per_fold])
+                rows.append([method, _mean_std_cell(cells["all cells"]), _mean_std_cell(cells["place cells"]), *per_fold])
             lines += [f"### {task}, {split} maps", ""]
             lines += _table(["method", "all cells", "place cells", *(f"place cells, {f}" for f in folds)], rows)
     lines += [f"## Map completion (accuracy on hidden places; {experiment.hidden_fraction:.0%} hidden or all)", ""]
@@ -99,7 +99,7 @@ def markdown_summary(results: Sequence[FoldResult], summary: dict[str, Any], exp
         rows = []
         for method in by_split["validation"]:
             per_fold = [f"{r.map_completion[task]['validation'][method]:.3f}" for r in results]
-            rows.append([method, _cell(by_split["training"][method]), _cell(by_split["validation"][method]), *per_fold])
+            rows.append([method, _mean_std_cell(by_split["training"][method]), _mean_std_cell(by_split["validation"][method]), *per_fold])
         lines += [f"### {task}", ""]
         lines += _table(["method", "training", "validation", *(f"validation, {f}" for f in folds)], rows)
     lines += ["## Novelty (mean log S per map of swapped maps; AUROC of lower log S = swapped)", ""]
@@ -107,8 +107,8 @@ def markdown_summary(results: Sequence[FoldResult], summary: dict[str, Any], exp
     for swap, by_split in summary["novelty"].items():
         rows.append(
             [swap]
-            + [_cell(by_split[s]["log_likelihood"], 1) for s in SPLITS]
-            + [_cell(by_split[s]["auroc"]) for s in SPLITS]
+            + [_mean_std_cell(by_split[s]["log_likelihood"], 1) for s in SPLITS]
+            + [_mean_std_cell(by_split[s]["auroc"]) for s in SPLITS]
         )
     lines += _table(["swap", "log S training", "log S validation", "AUROC training", "AUROC validation"], rows)
     lines += [f"## Rotation ({experiment.rotation_maps} held-out maps per fold, k = {experiment.orientations})", ""]
@@ -116,8 +116,8 @@ def markdown_summary(results: Sequence[FoldResult], summary: dict[str, Any], exp
     for angle, by_model in summary["rotation"].items():
         rows.append(
             [f"{angle}°"]
-            + [_cell(by_model[m]["log_likelihood"], 1) for m in ("plain", "rotation-invariant")]
-            + [_cell(by_model[m]["accuracy"]) for m in ("plain", "rotation-invariant")]
+            + [_mean_std_cell(by_model[m]["log_likelihood"], 1) for m in ("plain", "rotation-invariant")]
+            + [_mean_std_cell(by_model[m]["accuracy"]) for m in ("plain", "rotation-invariant")]
         )
     lines += _table(["rotation", "log S plain", "log S invariant", "accuracy plain", "accuracy invariant"], rows)
     return "\n".join(lines)

@@ -32,7 +32,7 @@ def block_mask(values: np.ndarray, spec: GridSpec, size: int, empty: int, rng: n
     return image.reshape(-1)
 
 
-def random_mask(num_cells: int, fraction: float, rng: np.random.Generator) -> np.ndarray:
+def random_cell_mask(num_cells: int, fraction: float, rng: np.random.Generator) -> np.ndarray:
     """[cells] each cell occluded with probability ``fraction`` (at least one cell)."""
     mask = rng.random(num_cells) < fraction
     if not mask.any():

@@ -5,7 +5,11 @@ model for the newest map and publishes the ``semantic_map`` (per place and place
 category marginals, the category in the MPE completion, per-place novelty; the map's
 log-likelihood and novelty score), the novelty alone as std_msgs/Float64 (``novelty``, for
 plotting) and coloured RViz markers. Bursts are coalesced: a worker thread always takes the
-newest map, so stale maps are skipped, never queued.
+newest map, so stale maps are skipped, never queued; with ``abandon_superseded`` (the
+default) it also stops working on a map as soon as a newer one is waiting, so that a slow map
+(a large one, or one partitioned afresh) does not delay the newest. It never abandons two
+maps in a row: a robot that publishes faster than its map is answered still gets every other
+answer.
 
 A model file that is missing or incompatible at start-up is reported once, clearly, and the
 node keeps running without publishing beliefs (diagnostics say why) until ``model_path`` is
@@ -44,6 +48,8 @@ from visualization_msgs.msg import MarkerArray
 from topo_spn.graph.limits import DEFAULT_MAX_DEGREE, DEFAULT_MAX_PLACES, MapLimits
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import METHODS, Beliefs, LoadedModel, ModelLoadError, load_model
+from topo_spn.models.map_evidence import CategoryMismatchError
+from topo_spn.models.superseded import StopCheck, Superseded
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg
 from topo_spn.ros.diagnostics import ERROR, OK, WARN, diagnostic_array
 from topo_spn.ros.guard import answering, guarded
@@ -71,7 +77,8 @@ def _parameter_specs() -> list[ParamSpec]:
         ParamSpec("markers_topic", "semantic_map/markers", "RViz markers output", read_only=True),
         ParamSpec("publish_markers", True, "publish RViz markers coloured by the MPE completion"),
         ParamSpec("max_places", DEFAULT_MAX_PLACES, "maps with more places are refused (bounds memory and time)", min_value=1, max_value=10_000_000),
-        ParamSpec("max_degree", DEFAULT_MAX_DEGREE, "maps with a place of more neighbours are refused (partitioning memory grows with it)", min_value=1, max_value=100_000),
+        ParamSpec("max_degree", DEFAULT_MAX_DEGREE, "maps with a place of more neighbours are refused (no building has such a hub)", min_value=1, max_value=100_000),
+        ParamSpec("abandon_superseded", True, "stop inferring on a map once a newer one is waiting (never twice in a row)"),
         ParamSpec("torch_threads", 1, "torch intra-op threads (the template SPNs are small: 1 is fastest)", min_value=1, max_value=256, read_only=True),
         ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min_value=0.1, max_value=60.0, read_only=True),
     ]
@@ -101,7 +108,10 @@ class SpnInferenceNode(ManagedNode):
         self._active = False  # the worker processes maps only while active
         self._worker: threading.Thread | None = None
         self._worker_stop = threading.Event()
-        self.stats = {"maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_rejected": 0, "callback_errors": 0}
+        self._abandoned_last = False  # the previous map's work was abandoned: finish this one
+        self.stats = {
+            "maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_abandoned": 0, "maps_rejected": 0, "callback_errors": 0,
+        }
         self.last_inference_ms = float("nan")
         self.last_map_size = 0
         self.start(self.params["autostart"])
@@ -282,12 +292,19 @@ class SpnInferenceNode(ManagedNode):
         model = self.model
         if model is None:
             return
+        abandon = self.params["abandon_superseded"] and not self._abandoned_last
         try:
-            topo_map, result = self._beliefs(msg, model)
+            topo_map, result = self._beliefs(msg, model, self._newer_map_waiting if abandon else None)
         except MessageError as exc:
             self.stats["maps_rejected"] += 1
             self.get_logger().error(f"rejected TopologicalMap revision {msg.revision}: {exc}")
             return
+        except Superseded:
+            self.stats["maps_abandoned"] += 1
+            self._abandoned_last = True
+            self.get_logger().debug(f"abandoned TopologicalMap revision {msg.revision}: a newer map is waiting")
+            return
+        self._abandoned_last = False
         self.stats["maps_processed"] += 1
         self.semantic_pub.publish(semantic_map_msg(msg, result, model.method))
         self.novelty_pub.publish(Float64(data=float(result.novelty)))
@@ -295,19 +312,26 @@ class SpnInferenceNode(ManagedNode):
             confidence = result.marginals.max(axis=1)
             self.marker_pub.publish(map_markers(topo_map, msg.header.stamp, msg.header.frame_id or "map", result.mpe, confidence))
 
-    def _beliefs(self, msg: TopologicalMap, model: LoadedModel) -> tuple[TopoMap, Beliefs]:
-        """The checked map and its beliefs under ``model``; MessageError says why a map is refused."""
+    def _newer_map_waiting(self) -> bool:
+        """Whether a map newer than the one being answered has arrived (a plain read: the
+        worker asks it between inference steps)."""
+        return self._latest is not None
+
+    def _beliefs(self, msg: TopologicalMap, model: LoadedModel, should_stop: StopCheck | None = None) -> tuple[TopoMap, Beliefs]:
+        """The checked map and its beliefs under ``model``; MessageError says why a map is
+        refused, :class:`Superseded` that ``should_stop`` asked to stop."""
         limits = MapLimits(self.params["max_places"], self.params["max_degree"])
         if (reason := limits.problem(len(msg.place_ids), msg.edge_a, msg.edge_b)) is not None:
             raise MessageError(reason)
         topo_map = msg_to_topo_map(msg)
         if len(topo_map) == 0:
             raise MessageError("the map has no places: nothing to infer")
-        if set(topo_map.categories) != set(model.categories):
-            raise MessageError(f"map categories {list(topo_map.categories)} are not the model's {list(model.categories)}")
         with self._inference_lock:
             start = time.perf_counter()
-            result = model.infer(topo_map, partitions=self.params["partitions"], seed=self.params["seed"])
+            try:
+                result = model.infer(topo_map, partitions=self.params["partitions"], seed=self.params["seed"], should_stop=should_stop)
+            except CategoryMismatchError as exc:  # every model checks the map's categories against its own
+                raise MessageError(str(exc)) from exc
             self.last_inference_ms = (time.perf_counter() - start) * 1e3
         self.last_map_size = len(topo_map)
         self.get_logger().debug(f"inference on {len(topo_map)} places took {self.last_inference_ms:.1f} ms")

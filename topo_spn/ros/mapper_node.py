@@ -27,9 +27,9 @@ The map is published at once when active, else on activation.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from std_msgs.msg import Float32MultiArray
@@ -54,6 +55,7 @@ from topo_spn.mapping.config import MapperConfig
 from topo_spn.mapping.labelling import label_points
 from topo_spn.mapping.mapper import InputLimits, MapperInputError, TopologicalMapper, grid_from_flat, planar_rotation_problem
 from topo_spn.mapping.snapshot import SnapshotError, load_snapshot, save_snapshot
+from topo_spn.mapping.thinning import far_enough
 from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.diagnostics import OK, WARN, diagnostic_array
 from topo_spn.ros.guard import answering, guarded
@@ -65,6 +67,7 @@ from topo_spn.ros.spinning import spin_nodes
 
 
 LIMITS = InputLimits()
+MAPPER = MapperConfig()  # the mapping parameters' defaults, shared with the offline mapper
 
 
 def _parameter_specs() -> list[ParamSpec]:
@@ -82,17 +85,17 @@ def _parameter_specs() -> list[ParamSpec]:
         ParamSpec("label_visited_from_rooms", False, "label visited places with the class of the annotated room they lie in"),
         ParamSpec("classifier_model_path", "", "place classifier file (`topo-spn train --method place_classifier`): places get its likelihoods as evidence (empty: off)", read_only=True),
         ParamSpec("classifier_max_unknown_share", DEFAULT_MAX_UNKNOWN_SHARE, "placeholders get classifier evidence only if at most this share of their scan's rays end in unknown space", min_value=0.0, max_value=1.0, read_only=True),
-        ParamSpec("place_separation", 1.0, "d_n: preferred distance between places (m)", min_value=0.3, max_value=5.0, read_only=True),
-        ParamSpec("window_size", 8.0, "side of the square window around the robot that one update works in (m)", min_value=2.0, max_value=50.0, read_only=True),
-        ParamSpec("sensor_range", 4.0, "placeholders are proposed within this line-of-sight range (m)", min_value=0.5, max_value=30.0, read_only=True),
-        ParamSpec("gibbs_sweeps", 100, "Gibbs sweeps of the placeholder selection", min_value=1, max_value=10000, read_only=True),
-        ParamSpec("seed", 0, "seed of the placeholder selection (same inputs, same map)", min_value=0, max_value=2**31 - 1, read_only=True),
+        ParamSpec("place_separation", MAPPER.place_separation, "d_n: preferred distance between places (m)", min_value=0.3, max_value=5.0, read_only=True),
+        ParamSpec("window_size", MAPPER.window_size, "side of the square window around the robot that one update works in (m)", min_value=2.0, max_value=50.0, read_only=True),
+        ParamSpec("sensor_range", MAPPER.sensor_range, "placeholders are proposed within this line-of-sight range (m)", min_value=0.5, max_value=30.0, read_only=True),
+        ParamSpec("gibbs_sweeps", MAPPER.gibbs_sweeps, "Gibbs sweeps of the placeholder selection", min_value=1, max_value=10000, read_only=True),
+        ParamSpec("seed", MAPPER.seed, "seed of the placeholder selection (same inputs, same map)", min_value=0, max_value=2**31 - 1, read_only=True),
         ParamSpec("min_resolution", LIMITS.min_resolution, "grids with finer cells are refused (m)", min_value=1e-4, max_value=1.0, read_only=True),
         ParamSpec("max_resolution", LIMITS.max_resolution, "grids with coarser cells are refused (m)", min_value=0.01, max_value=100.0, read_only=True),
         ParamSpec("max_grid_cells", LIMITS.max_cells, "grids with more cells are refused", min_value=1, max_value=4_000_000_000, read_only=True),
         ParamSpec("max_coordinate", LIMITS.max_coordinate, "grid origins, extents and poses beyond this are refused (m)", min_value=1.0, max_value=1e9, read_only=True),
         ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min_value=0.1, max_value=60.0, read_only=True),
-        ParamSpec("min_update_distance", 0.1, "skip pose updates closer than this to the last one (m), unless the grid or evidence changed", min_value=0.0, max_value=10.0),
+        ParamSpec("min_update_distance", MAPPER.min_update_distance, "a pose is mapped this far in a straight line from the last mapped one, or sooner when the grid or evidence changed (m; the offline mapper's rule)", min_value=0.0, max_value=10.0),
         ParamSpec("publish_markers", True, "publish RViz markers"),
         AUTOSTART,
     ]
@@ -101,12 +104,12 @@ def _parameter_specs() -> list[ParamSpec]:
 class TopoMapperNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__("topo_mapper")
-        self.params = declare(self, _parameter_specs())
+        self.params = declare(self, _parameter_specs(), self._on_parameters)
         p = self.params
         self.category_set: CategorySet = load_category_set(p["category_set"])
         config = MapperConfig(
             place_separation=p["place_separation"], window_size=p["window_size"], sensor_range=p["sensor_range"],
-            gibbs_sweeps=p["gibbs_sweeps"], seed=p["seed"],
+            gibbs_sweeps=p["gibbs_sweeps"], seed=p["seed"], min_update_distance=p["min_update_distance"],
         )
         self.mapper = TopologicalMapper(self.category_set.categories(drop_unknown=True), config)
         self.limits = InputLimits(p["min_resolution"], p["max_resolution"], p["max_grid_cells"], p["max_coordinate"])
@@ -131,6 +134,13 @@ class TopoMapperNode(ManagedNode):
         if p["autostart"] and not self.is_active:
             # nothing else would configure it: end the process, as an invalid parameter does
             raise ParameterValueError("could not configure and activate at start-up (the reason is logged above)")
+
+    def _on_parameters(self, parameters: list[Parameter], proposed: dict[str, Any]) -> str | None:
+        """``min_update_distance`` is the one mapper setting that may change at run time: it
+        only decides which poses reach the mapper, so the next pose is thinned by the new value."""
+        if any(parameter.name == "min_update_distance" for parameter in parameters):
+            self.mapper.config = replace(self.mapper.config, min_update_distance=proposed["min_update_distance"])
+        return None
 
     # ------------------------------------------------------------------ lifecycle
     def configure_resources(self) -> str | None:
@@ -289,7 +299,7 @@ class TopoMapperNode(ManagedNode):
                 self.get_logger().info("waiting for an occupancy grid before mapping")
                 self._waiting_logged = True
             return
-        moved = self._last_pose is None or math.hypot(x - self._last_pose[0], y - self._last_pose[1]) >= self.params["min_update_distance"]
+        moved = far_enough(self._last_pose, (x, y), self.mapper.config.min_update_distance)
         if not (moved or self._pending_grid is not None or self._pending_evidence is not None):
             return
         new_grid = self._pending_grid is not None

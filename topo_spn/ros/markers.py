@@ -14,8 +14,8 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from topo_spn.graph.palette import category_color
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.viz.palette import category_color
 
 PLACE_DIAMETER_M = 0.3
 PLACEHOLDER_DIAMETER_M = 0.2

@@ -22,7 +22,7 @@ from topo_spn.spn.io import (
 )
 from topo_spn.spn.learning import FitConfig, fit, mean_log_likelihood
 from topo_spn.spn.model import SPN, LayerTrace, LogWeights, MPEResult, Trace
-from topo_spn.spn.structure import RegionGraph, SPNConfig, generate_region_graph
+from topo_spn.spn.structure import RegionGraph, SPNConfig, SPNShape, generate_region_graph
 
 __all__ = [
     "MISSING",
@@ -37,6 +37,7 @@ __all__ = [
     "SPNCorruptFileError",
     "SPNFormatError",
     "SPNKindError",
+    "SPNShape",
     "SPNShapeError",
     "SPNVersionError",
     "Trace",

@@ -26,13 +26,18 @@ MAX_SUM_REGIONS = 100_000
 sum regions generation stops with an error instead of exhausting memory."""
 
 
-@dataclass(frozen=True)
-class SPNConfig:
-    """Everything that defines an SPN's shape; with ``seed`` it fixes structure and initial weights.
+MIN_MIXTURES = 5
+"""The fewest sums and input mixtures of an :class:`SPNShape` that leaves them to the number
+of states: ``max(MIN_MIXTURES, states)``."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SPNShape:
+    """How an SPN is built over its variables, whatever their number: what a model's settings
+    choose (a template SPN's ``spn`` section, the place grid's ``structure``). :class:`SPNConfig`
+    adds what the data and the model fix: the variables, their states and the seed.
 
     Attributes:
-        num_vars: number of categorical variables.
-        num_states: number of states of every variable.
         depth: maximum number of split levels below the root; ``None`` splits until every
             region is a single variable (the thesis' recursion).  Regions left with several
             variables at this depth are factorised.
@@ -43,16 +48,43 @@ class SPNConfig:
         num_sums: sum nodes per (non-root) sum region; the root region has one.
         num_input_mixtures: categorical distributions (sums over the state indicators) per
             variable.
-        seed: seed of the structure and of the initial weights.
+
+    ``num_sums`` and ``num_input_mixtures`` may be None in a model's settings: they then
+    follow the number of states, ``max(5, states)`` (:meth:`for_categories`). Why: an input
+    mixture starts peaked on one state (``topo_spn.spn.layers``), so with fewer mixtures than
+    states some states share one and the SPN cannot tell them apart.
     """
 
-    num_vars: int
-    num_states: int
     depth: int | None = None
     num_decompositions: int = 3
     num_subsets: int = 2
-    num_sums: int = 5
-    num_input_mixtures: int = 5
+    num_sums: int | None = 5
+    num_input_mixtures: int | None = 5
+
+    def for_categories(self, num_categories: int) -> dict[str, int | None]:
+        """The shape fields for variables of ``num_categories`` states, the rule filling what is None."""
+        default = max(MIN_MIXTURES, num_categories)
+        return {
+            "depth": self.depth,
+            "num_decompositions": self.num_decompositions,
+            "num_subsets": self.num_subsets,
+            "num_sums": default if self.num_sums is None else self.num_sums,
+            "num_input_mixtures": default if self.num_input_mixtures is None else self.num_input_mixtures,
+        }
+
+    def config(self, num_vars: int, num_states: int, seed: int = 0) -> SPNConfig:
+        """The SPN of this shape over ``num_vars`` variables of ``num_states`` states."""
+        return SPNConfig(num_vars, num_states, seed, **self.for_categories(num_states))
+
+
+@dataclass(frozen=True)
+class SPNConfig(SPNShape):
+    """Everything that defines an SPN: its :class:`SPNShape` over ``num_vars`` categorical
+    variables of ``num_states`` states each; with ``seed`` it fixes structure and initial
+    weights. Every shape field must be set here (no None but ``depth``'s)."""
+
+    num_vars: int
+    num_states: int
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -22,7 +22,6 @@ from topo_spn.data.sequence import Room, Sequence
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.mapping.labelling import label_places_from_rooms
 from topo_spn.mapping.mapper import TopologicalMapper
-from topo_spn.mapping.thinning import thin_path as thin_path  # the drivers' thinning rule, beside the measures
 
 
 def positions(topo_map: TopoMap) -> np.ndarray:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from topo_spn.data.grid import FREE, OCCUPIED, OccupancyGrid
-from topo_spn.graph.palette import category_color
 from topo_spn.graph.topo_map import TopoMap
+from topo_spn.viz.palette import category_color
 
 
 def draw_mapped_floor(

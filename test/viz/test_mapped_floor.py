@@ -8,7 +8,7 @@ import numpy as np
 
 from topo_spn.data.grid import FREE, OCCUPIED, OccupancyGrid
 from topo_spn.graph.topo_map import Place, TopoMap
-from topo_spn.mapping.figure import draw_mapped_floor
+from topo_spn.viz.mapped_floor import draw_mapped_floor
 
 
 def test_draws_a_png(tmp_path: Path) -> None:

@@ -23,11 +23,9 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from topo_spn.graph.palette import category_color  # noqa: E402
 from topo_spn.graph.topo_map import TopoMap  # noqa: E402
 from topo_spn.models.place_grid_projection import LATENT, CellStates  # noqa: E402
-
-RGB = tuple[float, float, float]
+from topo_spn.viz.palette import RGB, category_color  # noqa: E402
 
 GRID_COLORS: dict[str, RGB] = {
     "unknown": (0.68, 0.85, 0.96),  # light blue
@@ -59,8 +57,9 @@ class CompletionExample:
 
 
 @dataclass(frozen=True)
-class MapUpdate:
-    """A map completed through its grid (thesis Fig. "place grid updates the map")."""
+class MapUpdateExample:
+    """One example of the map-update figure: a map completed through its grid (thesis Fig.
+    "place grid updates the map")."""
 
     title: str
     query: TopoMap
@@ -168,7 +167,7 @@ def plot_novelty(
     return _save(fig, path)
 
 
-def plot_map_update(updates: Sequence[MapUpdate], states: CellStates, path: Path) -> Path:
+def plot_map_update(updates: Sequence[MapUpdateExample], states: CellStates, path: Path) -> Path:
     """Per update, top: query grid and map (grey = missing); bottom: the grid's MPE and the
     map filled in from it."""
     fig, axes = plt.subplots(2, 2 * len(updates), figsize=(4.6 * len(updates), 5.2), squeeze=False)

@@ -2,7 +2,7 @@
 
 Known labels get fixed, distinguishable colours; any other label gets a stable colour
 from its name, so the same category looks the same in RViz and in every figure. (The
-thesis-figure reproductions in :mod:`topo_spn.report` use the thesis' own colours.)
+thesis-figure reproductions in :mod:`topo_spn.viz.place_grid_figures` use the thesis' own colours.)
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ import numpy as np
 
 from topo_spn.data.grid import FREE, OCCUPIED
 from topo_spn.data.sequence import Sequence
-from topo_spn.graph.palette import category_color
+from topo_spn.viz.palette import category_color
 
 
 def draw_floors(sequences: SequenceOf[Sequence], path: Path | str, columns: int = 2, dpi: int = 110) -> Path:
