@@ -22,6 +22,8 @@ model:
     strength: 1.0            # message exponent: 1 = every covered map edge counted once
     clamped_strength: 3.0    # ... up to 3x for a factor whose places are all observed
                              # (both chosen on cross-building splits, see BPSettings)
+    soft_strength: 1.0       # ... times this for one whose places all have soft evidence
+                             # (< 1 helps clean noise and classifier evidence, hurts corrupted)
     unary_floor: 0.01        # every class keeps >= 1 % prior: classes unseen in training stay possible
     iterations: 30           # parallel updates at most (COLD maps converge in ~6)
     damping: 0.5             # applied once the messages stop converging (see BPSettings)

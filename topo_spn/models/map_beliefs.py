@@ -98,7 +98,17 @@ class BPSettings:
     room a prior near 1e-7, which no evidence overcomes; on Stockholm's maps under GraphSPN's
     level-1 noise (cold10, every fourth map) accuracy was .834 with no floor, .838 / .884 /
     .953 with floors 1e-4 / 1e-3 / 1e-2 (the MRF, whose Laplace counts do the same, .967),
-    while level 4, 20 % hidden and the 5-class maps moved by at most .01."""
+    while level 4, 20 % hidden and the 5-class maps moved by at most .01.
+
+    Why ``soft_strength`` stays 1: it scales the exponent by the share of an occurrence's
+    places with soft (likelihood) evidence, and weaker coupling there is a trade. Measured
+    cross-building (thesis4 with UN, Freiburg -> Stockholm / Stockholm -> Freiburg, accuracy /
+    macro), 1 against 0.4: GraphSPN noise level 4 .928/.858 / .940/.890 against .952/.891 /
+    .971/.928, and the place classifier's evidence .553/.542 / .663/.421 against .570/.561 /
+    .654/.413 (NLL 5.2 / 3.7 against 2.8 / 2.5); but every corrupted noise level loses, level
+    2 corrupted .901/.800 / .920/.844 against .891/.771 / .900/.771, where the MRF (.910/.815
+    / .923/.846) already leads. Confidently wrong evidence needs the full coupling to be
+    overruled."""
 
     strength: float = 1.0
     clamped_strength: float = 3.0
