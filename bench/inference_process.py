@@ -25,8 +25,8 @@ from rclpy.node import Node
 from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
 from topo_spn.graph.topo_map import TopoMap
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.model import TemplateModel
 from topo_spn.ros.qos import LATCHED
 
 

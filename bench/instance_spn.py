@@ -50,9 +50,9 @@ from topo_spn.graph.partition_update import changed_places, index_map, update_pa
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import label_evidence, labels
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_data import place_graph
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.data import place_graph
+from topo_spn.models.template.model import TemplateModel
 
 KS = (5, 40, 100)
 SIZES = (1_000, 10_000)

@@ -45,9 +45,9 @@ from topo_spn.graph.categories import load_category_set  # noqa: E402
 from topo_spn.graph.partition import partition_graph  # noqa: E402
 from topo_spn.graph.templates import template_list  # noqa: E402
 from topo_spn.graph.topo_map import Place, TopoMap  # noqa: E402
-from topo_spn.models.template_config import TemplateConfig  # noqa: E402
-from topo_spn.models.template_data import place_graph  # noqa: E402
-from topo_spn.models.template_model import TemplateModel  # noqa: E402
+from topo_spn.models.template.config import TemplateConfig  # noqa: E402
+from topo_spn.models.template.data import place_graph  # noqa: E402
+from topo_spn.models.template.model import TemplateModel  # noqa: E402
 
 SIZES = (500, 1_000, 2_000, 5_000)
 

@@ -1,6 +1,6 @@
 # Place-grid method (thesis 4.2 and 5): `topo-spn train --method place_grid` and `topo-spn report`.
 # Layout as config/training/template.yaml: `data` (how raw maps become training maps) and
-# `model` (topo_spn.models.place_grid_model.PlaceGridConfig; unknown keys are errors).
+# `model` (topo_spn.models.place_grid.model.PlaceGridConfig; unknown keys are errors).
 data:
   categories: thesis4        # the thesis' 4 classes: DW, CR, 1PO, 2PO (+ MPO, PRO); others UN
   drop_unknown: true         # UN places are dropped, so their cells are empty (the unknown value)

@@ -1,5 +1,5 @@
 # Template method (thesis 4.3): `topo-spn train` and `topo-spn eval`.
-# `data`: how raw-labelled maps become training maps; `model`: topo_spn.models.template_config.
+# `data`: how raw-labelled maps become training maps; `model`: topo_spn.models.template.config.
 # TemplateConfig (unknown keys are errors).
 data:
   categories: thesis4        # the thesis' 4 classes: DW, CR, 1PO, 2PO (+ MPO, PRO); others UN

@@ -23,7 +23,7 @@ from topo_spn.evaluation.data import EvalMap, as_places
 from topo_spn.evaluation.splits import make_splits
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.map_evidence import labels
-from topo_spn.models.template_config import DataSettings, TemplateConfig, TrainingSettings
+from topo_spn.models.template.config import DataSettings, TemplateConfig, TrainingSettings
 from topo_spn.spn.learning import FitConfig
 
 FAST_TEMPLATE = TemplateConfig(train_partitions=3, partitions=6, fit=FitConfig(method="soft_em", epochs=8, progress=False))

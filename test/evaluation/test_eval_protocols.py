@@ -20,9 +20,9 @@ from topo_spn.evaluation.data import (
 )
 from topo_spn.evaluation.protocols import GRAPHSPN_LEVELS, ball_occlusion, graphspn_noisy_evidence, swapped
 from topo_spn.graph.categories import load_category_set
+from topo_spn.graph.swap import swap_labels
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import labels
-from topo_spn.report.place_grid_tasks import swap_labels
 
 CLASSES = ("DW", "CR", "1PO", "2PO")
 

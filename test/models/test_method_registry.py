@@ -23,7 +23,7 @@ from topo_spn.models.baselines import Majority
 from topo_spn.models.errors import ModelError
 from topo_spn.models.loading import Beliefs, ModelLoadError, load_model
 from topo_spn.models.registry import MethodEntry, TrainInputs, method_names, register, unregister
-from topo_spn.models.template_config import DataSettings
+from topo_spn.models.template.config import DataSettings
 
 NAME = "majority_test"
 

@@ -14,8 +14,8 @@ from topo_spn.cli import main
 from topo_spn.data.synth import generate_floors, write_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.loading import ModelLoadError, load_model
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.model import TemplateModel
 from topo_spn.spn.learning import FitConfig
 
 

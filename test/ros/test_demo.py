@@ -11,7 +11,7 @@ from processes import run_python
 
 from topo_spn.data.bags import read_topics
 from topo_spn.data.msg_types import open_typestore, semantic_map_from_msg
-from topo_spn.demo.report import RECORDED_TOPICS
+from topo_spn.demo.results import RECORDED_TOPICS
 
 
 def test_demo_maps_infers_and_reports(ros_env, tmp_path):

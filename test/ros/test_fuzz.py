@@ -23,8 +23,8 @@ from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import Place, TopoMap
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.model import TemplateModel
 from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.qos import LATCHED
 from topo_spn.spn.learning import FitConfig

@@ -20,8 +20,8 @@ from topo_spn.commands.run import ros_arguments
 from topo_spn.data.sequence import Sequence
 from topo_spn.data.synth import generate_floor, generate_floors
 from topo_spn.graph.categories import load_category_set
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.model import TemplateModel
 from topo_spn.ros.qos import LATCHED, STREAM
 from topo_spn.spn.learning import FitConfig
 

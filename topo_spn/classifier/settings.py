@@ -2,7 +2,7 @@
 
 Same layout as the other methods' ``config/training`` files: ``data`` (the category set and
 whether its unknown class is dropped: the template method's
-:class:`~topo_spn.models.template_config.DataSettings`) and ``model``
+:class:`~topo_spn.models.template.config.DataSettings`) and ``model``
 (:class:`~topo_spn.classifier.model.ClassifierConfig`, scan settings under ``scan``).
 Unknown keys are errors, so a typo never falls back to a default silently.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 from topo_spn.classifier.errors import ClassifierError
 from topo_spn.classifier.model import ClassifierConfig
 from topo_spn.config_files import find_config
-from topo_spn.models.template_config import DataSettings, read_settings_file, settings_sections
+from topo_spn.models.template.config import DataSettings, read_settings_file, settings_sections
 
 
 @dataclass(frozen=True)

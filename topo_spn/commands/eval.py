@@ -60,11 +60,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from topo_spn.errors import TopoSpnError
     from topo_spn.evaluation.data import DEFAULT_DATA_SETTINGS, data_settings
+    from topo_spn.evaluation.output import format_reports, write_json
     from topo_spn.evaluation.protocols import PROTOCOLS
-    from topo_spn.evaluation.report import format_reports, write_json
     from topo_spn.evaluation.runner import EvalSettings, evaluate_data_settings
     from topo_spn.models.registry import get_method
-    from topo_spn.models.template_config import TrainingSettings, default_settings_path
+    from topo_spn.models.template.config import TrainingSettings, default_settings_path
 
     cold = args.cold or (Path(os.environ[COLD_ENV]) if os.environ.get(COLD_ENV) else None)
     if cold is None:
@@ -110,7 +110,7 @@ def run_classifier(args: argparse.Namespace, cold: Path) -> int:
         run_classifier_evaluation,
     )
     from topo_spn.evaluation.data import data_settings
-    from topo_spn.models.template_config import TrainingSettings, default_settings_path
+    from topo_spn.models.template.config import TrainingSettings, default_settings_path
 
     progress = not args.no_progress
     try:

@@ -2,7 +2,7 @@
 
 Floor-wise cross-validation (train on all floors but one, test on it), then PNG figures
 (training likelihood, map completion, novelty, map update, rotation), ``results.json`` and
-``summary.md`` under OUT (see :mod:`topo_spn.report.place_grid_experiment`).
+``summary.md`` under OUT (see :mod:`topo_spn.evaluation.place_grid_study.experiment`).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from topo_spn.errors import TopoSpnError
-    from topo_spn.models.place_grid_model import PlaceGridSettings, default_settings_path
-    from topo_spn.report.place_grid_experiment import ExperimentConfig, cross_validate, load_floors
-    from topo_spn.report.place_grid_report import write_report
+    from topo_spn.evaluation.place_grid_study.experiment import ExperimentConfig, cross_validate, load_floors
+    from topo_spn.evaluation.place_grid_study.output import write_report
+    from topo_spn.models.place_grid.model import PlaceGridSettings, default_settings_path
 
     torch.set_num_threads(max(args.threads, 1))
     experiment = ExperimentConfig(orientations=args.orientations, seed=args.seed)

@@ -9,7 +9,7 @@
    places it maps a place classifier's likelihoods (trained on the other floors) as
    evidence, as on a robot; with ``labels="rooms"`` it replays /rooms too and labels the
    visited places from the annotations instead (the earlier stand-in, for comparison);
-5. the report (:mod:`topo_spn.demo.report`) and a PNG of the final semantic map.
+5. the report (:mod:`topo_spn.demo.results`) and a PNG of the final semantic map.
 
 The child processes get their own ROS_DOMAIN_ID and localhost-only discovery, so the demo
 never talks to a robot stack running beside it.
@@ -31,14 +31,14 @@ import torch
 from topo_spn.classifier import ClassifierConfig, PlaceClassifier, place_samples, save_place_classifier
 from topo_spn.data.bags import read_sequence_bag, write_sequence_bag
 from topo_spn.data.synth import write_floors
-from topo_spn.demo.report import RECORDED_TOPICS, DemoReport, Recording, evaluate
+from topo_spn.demo.results import RECORDED_TOPICS, DemoReport, Recording, evaluate
 from topo_spn.errors import TopoSpnError
 from topo_spn.graph.categories import load_category_set
 from topo_spn.mapping.classifier_evidence import held_out_classifier_evidence
 from topo_spn.mapping.offline import map_sequence_offline
 from topo_spn.models.loading import load_model
-from topo_spn.models.template_config import TemplateConfig
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.model import TemplateModel
 from topo_spn.spn.learning import FitConfig
 from topo_spn.viz.mapped_floor import draw_mapped_floor
 

@@ -33,13 +33,13 @@ from topo_spn.data.sequence import Sequence as Recording
 from topo_spn.data.cold import iter_cold_sequences
 from topo_spn.evaluation.data import DataSetting, EvalMap
 from topo_spn.evaluation.errors import EvaluationError
-from topo_spn.evaluation.report import score_cell
+from topo_spn.evaluation.output import score_cell
 from topo_spn.evaluation.runner import in_data_setting
 from topo_spn.evaluation.splits import Split, make_splits
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.baselines import PairwiseMRF
-from topo_spn.models.template_config import TrainingSettings
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import TrainingSettings
+from topo_spn.models.template.model import TemplateModel
 
 METHODS = ("classifier", "template (map BP)", "pairwise MRF")
 SUBSETS = ("all labelled", "visited")

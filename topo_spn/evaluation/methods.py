@@ -16,11 +16,11 @@ import numpy as np
 import torch
 
 from topo_spn.graph.topo_map import TopoMap
-from topo_spn.models.instance_spn import Mixing
 from topo_spn.models.map_evidence import label_evidence
 from topo_spn.models.registry import TrainInputs, get_method
-from topo_spn.models.template_config import Beliefs
-from topo_spn.models.template_model import DEFAULT_SEED, TemplateModel
+from topo_spn.models.template.config import Beliefs
+from topo_spn.models.template.instance_spn import Mixing
+from topo_spn.models.template.model import DEFAULT_SEED, TemplateModel
 
 CHUNK = 32  # evidence rows per instance-SPN call (bounds memory on big maps)
 
@@ -77,12 +77,12 @@ class BaselineMethod:
 class TemplateMethod:
     """The template model: per-place argmax of its map-wide BP beliefs (``beliefs="map"``,
     the default) or of the instance SPN's marginals (``"partitions"``, mixed as ``mixing``
-    says, see :meth:`~topo_spn.models.instance_spn.InstanceSPN.query`), or the MPE
+    says, see :meth:`~topo_spn.models.template.instance_spn.InstanceSPN.query`), or the MPE
     completion (``mpe``).
 
     Novelty of a full labelling, per place (only its order matters for AUROC): with map-wide
     beliefs the negative pseudo-log-likelihood ``-mean_v log P(x_v | rest)`` under the
-    product of the partitions (:meth:`~topo_spn.models.map_beliefs.MapBP.pseudo_log_likelihood`),
+    product of the partitions (:meth:`~topo_spn.models.template.map_beliefs.MapBP.pseudo_log_likelihood`),
     which compares each place with every template context it lies in; otherwise the
     instance SPN's ``-log S / n`` (the calibrated score is a monotone function of it)."""
 

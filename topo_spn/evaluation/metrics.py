@@ -1,4 +1,4 @@
-"""Metrics: accuracy (overall, macro over classes, per class) and AUROC."""
+"""Metrics: accuracy (overall, macro over classes, per class; or on a mask) and AUROC."""
 
 from __future__ import annotations
 
@@ -45,6 +45,13 @@ class Accuracy:
             "counts": self.counts,
             "confusion": self.confusion,
         }
+
+
+def masked_accuracy(predicted: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> float:
+    """Fraction of ``mask`` entries where ``predicted`` equals ``truth`` (NaN if none): for
+    values that are not categories, e.g. the place-grid study's cell states."""
+    mask = np.asarray(mask, dtype=bool)
+    return float(np.mean(predicted[mask] == truth[mask])) if mask.any() else float("nan")
 
 
 def auroc(negative: np.ndarray, positive: np.ndarray) -> float:

@@ -34,10 +34,10 @@ from topo_spn.evaluation.protocols import (
 from topo_spn.evaluation.splits import Split, make_splits
 from topo_spn.graph.categories import load_category_set
 from topo_spn.models.baselines import Majority, NeighbourVote, PairwiseMRF
-from topo_spn.models.place_grid_model import PlaceGridConfig
+from topo_spn.models.place_grid.model import PlaceGridConfig
 from topo_spn.models.registry import TrainInputs, get_method
-from topo_spn.models.template_config import DataSettings, TrainingSettings
-from topo_spn.models.template_model import TemplateModel
+from topo_spn.models.template.config import DataSettings, TrainingSettings
+from topo_spn.models.template.model import TemplateModel
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,9 @@
 
 A map with the labels of two classes exchanged everywhere has the same graph and the same
 classes, put where they do not belong (doorways where corridors were): what a model of
-structure should find novel. The evaluation exchanges category indices, the reports and the
-demo the categories of a map (:func:`swap_labels`); both go through :func:`swapped`, so the
-three agree on what a swap is.
+structure should find novel. The evaluation exchanges category indices, the place-grid study
+and the demo the categories of a map (:func:`swap_labels`); both go through :func:`swapped`,
+so the three agree on what a swap is.
 """
 
 from __future__ import annotations

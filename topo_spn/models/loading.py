@@ -1,8 +1,8 @@
 """Load a model file of any registered method and answer in one shape, for the inference node.
 
 The template and the place-grid methods return richer, method-specific results
-(:class:`~topo_spn.models.template_model.TemplateInference`,
-:class:`~topo_spn.models.place_grid_model.PlaceGridInference`); a consumer that only wants
+(:class:`~topo_spn.models.template.model.TemplateInference`,
+:class:`~topo_spn.models.place_grid.model.PlaceGridInference`); a consumer that only wants
 "beliefs per place" — the ROS node, the demo — gets :class:`Beliefs` from an
 :class:`InferenceModel` and does not care which method produced them. Which methods exist,
 and how each one's files are read, is the registry's (:mod:`topo_spn.models.registry`).

@@ -4,15 +4,16 @@ The train and eval commands, :func:`~topo_spn.models.loading.load_model` (and so
 inference node) and the evaluation look a method up here instead of comparing its name,
 so that they treat every method alike.
 
-Adding a method is one new module plus one registry line: the module defines its
-:class:`MethodEntry`, and :data:`BUILTIN` names where it lies. For example::
+Adding a method is one new package plus one registry line: the package's ``method``
+module defines its :class:`MethodEntry`, and :data:`BUILTIN` names where it lies. For
+example::
 
-    # topo_spn/models/majority_method.py, beside its default_settings_path, train,
+    # topo_spn/models/majority/method.py, beside its default_settings_path, train,
     # describe and evaluation functions
     ENTRY = module_entry(__name__, "majority", MajorityInference.load, MajoritySettings.from_yaml)
 
     # here, in BUILTIN
-    "majority": "topo_spn.models.majority_method:ENTRY",
+    "majority": "topo_spn.models.majority.method:ENTRY",
 
 Entries are imported only when first looked up, so that naming the methods (the node's
 parameter choices, the commands' options) loads no model code. :func:`register` adds an
@@ -34,11 +35,11 @@ if TYPE_CHECKING:
     from topo_spn.graph.categories import CategorySet
     from topo_spn.graph.topo_map import TopoMap
     from topo_spn.models.loading import InferenceModel
-    from topo_spn.models.template_config import DataSettings
+    from topo_spn.models.template.config import DataSettings
 
 BUILTIN: dict[str, str] = {
-    "template": "topo_spn.models.template_method:ENTRY",
-    "place_grid": "topo_spn.models.place_grid_method:ENTRY",
+    "template": "topo_spn.models.template.method:ENTRY",
+    "place_grid": "topo_spn.models.place_grid.method:ENTRY",
 }
 
 

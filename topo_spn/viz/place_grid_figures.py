@@ -24,7 +24,7 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from topo_spn.graph.topo_map import TopoMap  # noqa: E402
-from topo_spn.models.place_grid_projection import LATENT, CellStates  # noqa: E402
+from topo_spn.models.place_grid.projection import LATENT, CellStates  # noqa: E402
 from topo_spn.viz.palette import RGB, category_color  # noqa: E402
 
 GRID_COLORS: dict[str, RGB] = {

@@ -1,0 +1,462 @@
+"""The instance-specific SPN of one map (thesis §4.3.2), as batched tensor work.
+
+    S(lam) = 1/K  sum_k  prod_{g in P_k}  S_{T(g)}(lam_g)
+
+The thesis builds this as a node graph (one sub-SPN per template occurrence, a product node
+per partition, a sum node over partitions). Here nothing is built: for each template, the
+evidence rows of every occurrence of every partition are gathered with one index tensor
+``[occurrences, |T|]`` into a batch, the template's SPN (weights shared) is evaluated once on
+it, the occurrences' log values are scatter-added per partition, and a logsumexp over
+partitions gives log S. Empty template slots index an extra row of ones (marginalised).
+
+It is a valid SPN: every template SPN is complete and decomposable; each partition's
+occurrences are disjoint and cover every place (a decomposable product over all places);
+so every child of the root sum has the full scope (complete). Being multilinear in ``lam``,
+one backward pass of log S gives every marginal, ``P(X_v = c | e) = lam_vc dlogS/dlam_vc``,
+and, since S is linear in each place's row, ``sum_c dS/dlam_vc = S(e without place v)``:
+the same pass gives each place's ``-log P(e_v | e_rest)`` (per-place novelty).
+
+Occurrences with equal evidence (the same categories, or unknown, in the same slots) are
+evaluated once: a map has few categories and K partitions re-use its places, so a query
+costs the distinct patterns, not the K x occurrences (soft evidence on every place is the
+worst case: then only the repeats across partitions collapse).
+
+A map that changes a little from one query to the next (a robot's growing map, or new
+evidence at a few places) re-evaluates only the occurrences that are new or hold a place
+whose evidence changed: :meth:`InstanceSPN.answer` with ``warm=True`` keeps every other
+occurrence's answers from the previous one-row query, on this instance or on the previous
+revision's (:meth:`InstanceSPN.inherit`), docs/design.md "Growing maps".
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from topo_spn.graph.partition import PartitionSet
+from topo_spn.models.template.pattern_memo import PatternMemo, TemplateAnswers
+from topo_spn.spn.model import SPN, LogWeights
+from topo_spn.spn.scatter import add_at
+
+Mixing = Literal["posterior", "prior"]
+MIXINGS: tuple[Mixing, ...] = ("posterior", "prior")
+
+
+@dataclass(frozen=True)
+class _Group:
+    """All occurrences of one template: its SPN and weights, gather index and partition."""
+
+    group: int  # index of its template group in the partition set
+    spn: SPN
+    weights: LogWeights
+    index: Tensor  # long [n, |T|], PAD slots -> the ones row (num_places)
+    partition: Tensor  # long [n]
+    region: Tensor  # long [n]
+    slot: Tensor  # long [n]: region * K + partition, the mixture component it belongs to
+    categorical: Tensor | None  # [C] P(X = c) of a one-place template (closed form), else None
+    max_product: Tensor | None  # [C] log max_y P(X = c, y) of a one-place template, else None
+    memo: PatternMemo | None  # the template's remembered answers on discrete patterns
+
+    def values(self, evidence: Tensor, jacobian: bool) -> tuple[Tensor, Tensor | None]:
+        """log S_T of patterns [U, |T|, C] and, if asked, d log S_T / d lam [U, |T|, C].
+
+        A one-place template's SPN is a categorical distribution, ``S(lam) = lam . p``,
+        evaluated here in closed form: it saves two of the five template SPN calls of the
+        default template list on every query.
+        """
+        if self.categorical is not None:
+            value = evidence[:, 0] @ self.categorical
+            return value.log(), (self.categorical / value[:, None])[:, None, :] if jacobian else None
+        if not jacobian:
+            with torch.no_grad():
+                return self.spn.log_likelihood(evidence, self.weights), None
+        return self.spn.log_likelihood_and_grad(evidence, self.weights)
+
+    def mpe(self, evidence: Tensor) -> tuple[Tensor, Tensor]:
+        """Thesis MPE of patterns [U, |T|, C]: (log max-product value [U], assignment [U, |T|]).
+
+        A one-place template's max-product is linear in its one likelihood row, so
+        ``max_{x, y} P(x, y) lam_x = max_x lam_x max_y P(x, y)``: a lookup, not an SPN pass.
+        """
+        if self.max_product is not None:
+            log_value, state = (evidence[:, 0].log() + self.max_product).max(dim=1)
+            return log_value, state[:, None]
+        result = self.spn.mpe(evidence, self.weights)
+        return result.log_value, result.assignment
+
+
+@dataclass(frozen=True)
+class InstanceQuery:
+    """Answers for a batch of evidence: ``log_likelihood`` [B], ``marginals`` [B, N, C] and
+    ``log_loo_ratio`` [B, N] = log S(e without v) - log S(e) = -log P(e_v | rest)."""
+
+    log_likelihood: Tensor
+    marginals: Tensor
+    log_loo_ratio: Tensor
+
+
+@dataclass(frozen=True)
+class InstanceMPE:
+    """Thesis MPE of the instance SPN: ``assignment`` [B, N], its ``log_value`` [B] (log max-
+    product value, over places and the sums' hidden variables, the partition included) and
+    the ``partition`` [B, R] that attains it in each region."""
+
+    assignment: Tensor
+    log_value: Tensor
+    partition: Tensor
+
+
+class InstanceSPN:
+    """The instance SPN of a map structure (its partitions) over template SPNs.
+
+    ``spns`` maps template names to SPNs; ``weights`` (optional) their detached
+    log-weights, so queries neither recompute softmaxes nor track parameter gradients.
+
+    ``regions`` [N] (optional) splits the map into regions that no occurrence crosses (e.g.
+    connected components): the root is then a product over regions of one mixture over the
+    K partitions each, ``S = prod_r 1/K sum_k prod_{g in P_k, g in r} S_T(g)``, so one
+    region's evidence does not weigh the partitions of another. Without it there is one
+    region, the thesis' ``1/K sum_k prod_{g in P_k}``.
+
+    ``memos`` (optional, per template name) remember the template SPNs' answers on
+    discrete evidence patterns across queries and instances (:mod:`topo_spn.models.template.pattern_memo`).
+    """
+
+    def __init__(
+        self,
+        partitions: PartitionSet,
+        spns: Mapping[str, SPN],
+        weights: Mapping[str, LogWeights] | None = None,
+        regions: np.ndarray | None = None,
+        memos: Mapping[str, PatternMemo] | None = None,
+    ) -> None:
+        self.num_places = n = partitions.num_places
+        self.num_partitions = k = partitions.num_partitions
+        region_of = np.zeros(n, dtype=np.int64) if regions is None else np.asarray(regions, dtype=np.int64)
+        self.num_regions = int(region_of.max()) + 1 if n else 1
+        groups = []
+        for group, occ in enumerate(partitions.occurrences):
+            if len(occ) == 0:
+                continue
+            spn = spns[occ.template.name]
+            places = torch.from_numpy(occ.places.copy())
+            index = torch.where(places >= 0, places, n)  # empty slots read the ones row
+            slot_regions = np.append(region_of, -1)[occ.places]  # PAD slots (-1) read -1
+            region = slot_regions[:, 0]
+            if np.any((slot_regions != region[:, None]) & (occ.places >= 0)):
+                raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
+            w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
+            partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
+            memo = memos.get(occ.template.name) if memos is not None else None
+            categorical, max_product = _one_place_forms(spn, w, memo) if spn.num_vars == 1 else (None, None)
+            slot = region_t * k + partition
+            groups.append(_Group(group, spn, w, index, partition, region_t, slot, categorical, max_product, memo))
+        self._groups = tuple(groups)
+        self._place_region = torch.from_numpy(region_of)
+        self._memory: _Memory | None = None
+
+    # ------------------------------------------------------------------ values
+    def _padded(self, lam: Tensor) -> Tensor:
+        """[B, N + 1, C]: the evidence and a row of ones, which empty template slots read."""
+        if lam.dim() != 3 or lam.shape[1] != self.num_places:
+            raise ValueError(f"evidence must be [batch, {self.num_places}, categories], got {tuple(lam.shape)}")
+        return torch.cat([lam, torch.ones(lam.shape[0], 1, lam.shape[2], dtype=lam.dtype)], dim=1)
+
+    def _totals(self, occurrence_values: list[Tensor], batch: int, like: Tensor) -> Tensor:
+        """[B, R * K] sum of each (region, partition)'s occurrence log values ([B, n] per template)."""
+        totals = torch.zeros(batch, self.num_regions * self.num_partitions, dtype=like.dtype, device=like.device)
+        for g, values in zip(self._groups, occurrence_values):
+            add_at(totals, 1, g.slot, values)
+        return totals
+
+    def _mixture(self, totals: Tensor) -> Tensor:
+        """[B] log S from [B, R * K] totals: a product over regions of mixtures over partitions."""
+        per_region = totals.view(totals.shape[0], self.num_regions, self.num_partitions)
+        return (torch.logsumexp(per_region, dim=2) - math.log(self.num_partitions)).sum(dim=1)
+
+    def partition_log_values(self, lam: Tensor) -> Tensor:
+        """[B, R * K] log of each (region, partition)'s product over its occurrences."""
+        padded = self._padded(lam)
+        codes = _place_codes(padded)
+        values = []
+        for g in self._groups:
+            pat = _dedupe(padded, codes, g.index)
+            values.append(g.values(pat.evidence, jacobian=False)[0][pat.inverse])
+        return self._totals(values, lam.shape[0], lam)
+
+    def log_likelihood(self, lam: Tensor) -> Tensor:
+        """[B] log S(lam) = log P(e)."""
+        return self._mixture(self.partition_log_values(lam))
+
+    def query(self, lam: Tensor, mixing: Mixing = "posterior") -> InstanceQuery:
+        """Log-likelihood, all marginals and leave-one-out ratios in one upward + backward pass.
+
+        The backward pass is split by the chain rule so that each distinct evidence pattern
+        is differentiated once: ``dlogS/dlam_v = sum over occurrences g containing v of
+        dlogS/dlogS_g * dlogS_g/dlam_g``, where the first factor is the posterior weight of
+        g's partition and the second is the pattern's gradient.
+
+        ``mixing="posterior"`` gives the instance SPN's exact marginals. ``"prior"`` gives
+        instead the average of the K partitions' own marginals (each partition's product is
+        a valid SPN of its own) with their prior weights 1/K, not re-weighted by how well
+        each partition explains the evidence: an ensemble, not this SPN's marginal.
+
+        Why offer it: the posterior over partitions is sharp and biased against the places
+        being asked about. An unknown place adds nothing to its template's likelihood, so
+        partitions that keep the observed places together in big templates (and leave the
+        unknown ones in singletons) explain the evidence best and take the weight. On COLD
+        (Stockholm model, Freiburg maps, 20 % hidden) the posterior's effective number of
+        partitions is about 9 of 40, and it puts hidden places in singletons 10.3 % of the
+        time against 6.7 % for the uniform weights; the prior average completes better
+        (macro accuracy .80 against .73). Log-likelihood and leave-one-out ratios are exact
+        either way.
+        """
+        padded = self._padded(lam)
+        codes = _place_codes(padded)
+        answers = [_evaluate(g, padded, codes, g.index, mpe=False) for g in self._groups]
+        return self._query(lam, answers, self._jacobian_table(answers, lam.shape[0]), mixing)
+
+    def answer(self, lam: Tensor, mixing: Mixing = "posterior", warm: bool = False) -> tuple[InstanceQuery, InstanceMPE]:
+        """:meth:`query` and :meth:`mpe` together, sharing the pattern search.
+
+        ``warm`` (one batch row): re-use the previous one-row answer's per-occurrence values
+        (of this instance, or of the previous revision's, see :meth:`inherit`) for every
+        occurrence whose places kept their evidence, and evaluate the template SPNs only on
+        the others. The answers are the same as a cold query's."""
+        padded = self._padded(lam)
+        one_row = lam.shape[0] == 1
+        memory = self._memory if warm and one_row else None
+        self._memory = None  # its answers are updated in place: not reusable if this query fails
+        answers, table = self._answers(lam, padded, memory)
+        if one_row:
+            known = tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers)
+            self._memory = _Memory(lam[0].clone(), tuple(answers), known, table)
+        return self._query(lam, answers, table, mixing), self._mpe(lam, padded, answers)
+
+    def inherit(self, previous: InstanceSPN, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
+        """Take over ``previous``'s last one-row answers for the occurrences this instance
+        kept from its partitions (``kept[group]`` [n]: the occurrence's index in
+        ``previous``'s group, -1 if new; ``new_of_old`` maps its places to these, -1 if
+        removed), so that the next warm :meth:`answer` evaluates only the rest."""
+        memory = previous._memory
+        if memory is None:
+            return
+        old = {g.group: (a, known) for g, a, known in zip(previous._groups, memory.answers, memory.known)}
+        answers, known = [], []
+        for g in self._groups:
+            n, size, c = g.index.shape[0], g.index.shape[1], memory.lam.shape[1]
+            if g.group in old:  # rows of new occurrences copy row 0 but are not known
+                rows = torch.from_numpy(np.asarray(kept[g.group], dtype=np.int64))
+                previous_answer, previous_known = old[g.group]
+                answers.append(TemplateAnswers(*(None if f is None else f.index_select(1, rows.clamp_min(0)) for f in previous_answer.fields())))
+                known.append(previous_known[rows.clamp_min(0)] & (rows >= 0))
+            else:
+                answers.append(TemplateAnswers(
+                    torch.zeros(1, n, dtype=memory.lam.dtype), None, torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long)
+                ))
+                known.append(torch.zeros(n, dtype=torch.bool))
+        lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
+        survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
+        lam[survived[survived >= 0]] = memory.lam[survived >= 0]
+        # one gather: new places read the old PAD row, which does not matter, since every
+        # (partition, place) pair that no kept occurrence covers belongs to a new one, which
+        # the next warm answer evaluates and writes
+        old_of_new = torch.full((self.num_places + 1,), previous.num_places, dtype=torch.long)
+        old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
+        self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(1, old_of_new))
+
+    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], Tensor]:
+        """Every group's per-occurrence values and MPE answers, and the jacobian table that
+        holds their gradients (:meth:`_jacobian_table`; the answers do not keep them). With
+        ``memory`` (one row), only the occurrences that are not known or touch a place whose
+        evidence changed are evaluated, and written over the memory's answers and table in
+        place."""
+        codes = _place_codes(padded)
+        if memory is None:
+            answers = [_evaluate(g, padded, codes, g.index) for g in self._groups]
+            return [replace(a, jacobian=None) for a in answers], self._jacobian_table(answers, lam.shape[0])
+        dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
+        answers = []
+        for g, old, known in zip(self._groups, memory.answers, memory.known):
+            rows = torch.nonzero(~known | dirty[g.index].any(dim=1))[:, 0]
+            if rows.numel() == 0:
+                answers.append(old)
+                continue
+            new = _evaluate(g, padded, codes, g.index[rows])
+            _write_jacobians(memory.table, g, new.jacobian, rows)
+            merged = (None if mine is None else mine.index_copy_(1, rows, theirs) for mine, theirs in zip(old.fields(), replace(new, jacobian=None).fields()))
+            answers.append(TemplateAnswers(*merged))
+        return answers, memory.table
+
+    def _query(self, lam: Tensor, answers: list[TemplateAnswers], table: Tensor, mixing: Mixing) -> InstanceQuery:
+        if mixing not in MIXINGS:
+            raise ValueError(f"mixing must be one of {MIXINGS}, got {mixing!r}")
+        batch = lam.shape[0]
+        totals = self._totals([a.value for a in answers], batch, lam)
+        log_value = self._mixture(totals)
+        regions = totals.view(batch, self.num_regions, self.num_partitions)
+        posterior = torch.softmax(regions, dim=2).flatten(1)  # [B, R * K]: dlogS / dlog(product)
+        if mixing == "prior":  # one backward pass for both weightings: the posterior's gives the ratios
+            grad, prior_grad = self._backward(table, torch.stack([posterior, torch.full_like(posterior, 1 / self.num_partitions)]))
+            marginals = lam * prior_grad
+        else:
+            (grad,) = self._backward(table, posterior[None])
+            marginals = lam * grad
+        marginals = marginals / marginals.sum(dim=2, keepdim=True)  # exact up to rounding
+        return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
+
+    def _jacobian_table(self, answers: list[TemplateAnswers], batch: int) -> Tensor:
+        """[B, N + 1, K, C]: each place's gradient in its occurrence of each partition (every
+        partition covers every place exactly once; row N: PAD slots). Place-major, so that
+        renumbering the places of a map's next revision copies whole rows."""
+        c = answers[0].jacobian.shape[-1] if answers else 1
+        dtype = answers[0].jacobian.dtype if answers else torch.float32
+        table = torch.zeros(batch, self.num_places + 1, self.num_partitions, c, dtype=dtype)
+        for g, a in zip(self._groups, answers):
+            _write_jacobians(table, g, a.jacobian, None)
+        return table
+
+    def _backward(self, table: Tensor, weights: Tensor) -> Tensor:
+        """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
+        sum over partitions of (the weight of the place's component) x (its gradient there,
+        ``table`` [B, N + 1, K, C]): dlogS/dlam when the weights are the posterior. One
+        contraction over K, however few occurrences changed since the last query."""
+        w, b = weights.shape[:2]
+        per_place = weights.view(w, b, self.num_regions, self.num_partitions)[:, :, self._place_region]  # [W, B, N, K]
+        return torch.einsum("wbnk,bnkc->wbnc", per_place, table[:, : self.num_places])
+
+    def mpe(self, lam: Tensor) -> InstanceMPE:
+        """Max-product over partitions, then each occurrence of the best one decoded by its
+        template SPN's MPE (observed places keep their state)."""
+        padded = self._padded(lam)
+        codes = _place_codes(padded)
+        return self._mpe(lam, padded, [_evaluate(g, padded, codes, g.index, query=False) for g in self._groups])
+
+    @torch.no_grad()
+    def _mpe(self, lam: Tensor, padded: Tensor, answers: list[TemplateAnswers]) -> InstanceMPE:
+        batch = lam.shape[0]
+        per_region = self._totals([a.mpe_value for a in answers], batch, lam).view(batch, self.num_regions, self.num_partitions)
+        best_value, best = per_region.max(dim=2)  # [B, R]
+        assignment = torch.zeros(batch, padded.shape[1], dtype=torch.long, device=lam.device)
+        for g, a in zip(self._groups, answers):
+            rows, occ = torch.nonzero(g.partition[None, :] == best[:, g.region], as_tuple=True)
+            assignment[rows[:, None], g.index[occ]] = a.mpe_state[rows, occ]
+        log_value = (best_value - math.log(self.num_partitions)).sum(dim=1)
+        return InstanceMPE(assignment[:, : self.num_places], log_value, best)
+
+
+@dataclass(frozen=True)
+class _Memory:
+    """The last one-row answer: its evidence [N, C] (NaN rows: places it did not have), per
+    group the occurrences' values and MPE answers (their gradients are in ``table``) and
+    whether each is ``known`` [n] (False: new)."""
+
+    lam: Tensor
+    answers: tuple[TemplateAnswers, ...]
+    known: tuple[Tensor, ...]
+    table: Tensor  # [1, N + 1, K, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+
+
+def _one_place_forms(spn: SPN, weights: LogWeights, memo: PatternMemo | None) -> tuple[Tensor, Tensor]:
+    """A one-place template's P(X = c) and log max_y P(X = c, y) [C] (see :class:`_Group`),
+    computed once per model when it has a memo."""
+    if memo is not None and memo.one_place is not None:
+        return memo.one_place
+    with torch.no_grad():
+        states = torch.eye(spn.num_states, dtype=spn.dtype)[:, None, :]
+        forms = spn.log_likelihood(states, weights).exp(), spn.mpe(states, weights).log_value
+    if memo is not None:
+        memo.one_place = forms
+    return forms
+
+
+def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | None) -> None:
+    """Write the gradients ``jacobian`` [B, r, |T|, C] of group ``g``'s occurrences ``rows``
+    (None: all) into ``table`` [B, N + 1, K, C] at (place, partition) of every slot."""
+    partition, index = (g.partition, g.index) if rows is None else (g.partition[rows], g.index[rows])
+    table[:, index, partition[:, None].expand_as(index)] = jacobian
+
+
+def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:
+    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g`` (values and
+    gradients with ``query``, the MPE with ``mpe``): each distinct evidence pattern
+    (:func:`_dedupe`) goes through the template SPN once, unless the group's memo already
+    knows it (it keeps complete answers: used when both are asked for, the answer path)."""
+    pat = _dedupe(padded, codes, index)
+    memo = g.memo if query and mpe and g.categorical is None else None
+    if memo is None:
+        return _pattern_answers(g, pat.evidence, query, mpe).take(pat.inverse)
+    keys = memo.codes(pat.evidence)
+    found, position = memo.lookup(keys)
+    if bool(found.all()):
+        return memo.answers.take(position).take(pat.inverse)
+    missing = ~found
+    computed = _pattern_answers(g, pat.evidence[missing], query, mpe)
+    unique = computed
+    if bool(found.any()):
+        unique = TemplateAnswers(*(torch.empty((found.shape[0], *f.shape[1:]), dtype=f.dtype) for f in computed.fields()))
+        for mine, known, new in zip(unique.fields(), memo.answers.take(position[found]).fields(), computed.fields()):
+            mine[found], mine[missing] = known, new
+    memo.add(keys[missing], computed)
+    return unique.take(pat.inverse)
+
+
+def _pattern_answers(g: _Group, evidence: Tensor, query: bool, mpe: bool) -> TemplateAnswers:
+    """The template SPN's answers on distinct patterns ``evidence`` [U, |T|, C]."""
+    value, jacobian = g.values(evidence, jacobian=True) if query else (None, None)
+    if not mpe:
+        return TemplateAnswers(value, jacobian)
+    with torch.no_grad():
+        log_value, state = g.mpe(evidence)
+    return TemplateAnswers(value, jacobian, log_value, state)
+
+
+@dataclass(frozen=True)
+class _Patterns:
+    """Distinct evidence patterns of a template's occurrences: ``evidence`` [U, |T|, C] and,
+    for every (batch row, occurrence), the index of its pattern, ``inverse`` [B, n]."""
+
+    evidence: Tensor
+    inverse: Tensor
+
+
+def _place_codes(padded: Tensor) -> Tensor:
+    """[B, N + 1] a code per evidence row such that equal codes mean equal rows: the category
+    of a one-hot row, C for a row of ones, and a fresh code for any other row."""
+    batch, rows, c = padded.shape
+    one_hot = ((padded == 0) | (padded == 1)).all(dim=2) & (padded.sum(dim=2) == 1)
+    ones = (padded == 1).all(dim=2)
+    codes = torch.where(one_hot, padded.argmax(dim=2), torch.full(one_hot.shape, c, device=padded.device))
+    other = ~(one_hot | ones)
+    fresh = torch.cumsum(other.flatten(), 0).view(batch, rows) + c
+    return torch.where(other, fresh, codes)
+
+
+def _dedupe(padded: Tensor, codes: Tensor, index: Tensor) -> _Patterns:
+    """Occurrences (of all batch rows) with equal slot codes share one pattern.
+
+    Observed and unknown places repeat a lot (K partitions of one map re-use places, and a
+    map has few categories), so a query evaluates each template SPN on a few distinct
+    patterns instead of every occurrence. Codes are packed into one int64 per occurrence
+    when they fit (mixed radix), else rows are compared with ``unique(dim=0)``.
+    """
+    batch, n, size = padded.shape[0], index.shape[0], index.shape[1]
+    slots = codes[:, index].reshape(batch * n, size)
+    base = int(codes.max()) + 1 if codes.numel() else 1
+    if size * math.log2(max(base, 2)) < 62:
+        powers = base ** torch.arange(size, dtype=torch.long, device=codes.device)
+        _, inverse = torch.unique(slots @ powers, return_inverse=True)
+    else:
+        _, inverse = torch.unique(slots, dim=0, return_inverse=True)
+    unique_count = int(inverse.max()) + 1 if inverse.numel() else 0
+    representative = torch.zeros(unique_count, dtype=torch.long, device=codes.device)
+    representative.scatter_(0, inverse, torch.arange(inverse.numel(), device=codes.device))
+    rep_batch, rep_occ = representative // n, representative % n
+    evidence = padded[rep_batch[:, None], index[rep_occ]]  # [U, |T|, C]
+    return _Patterns(evidence, inverse.view(batch, n))
