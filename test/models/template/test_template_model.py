@@ -24,6 +24,7 @@ from topo_spn.models.template.data import mirrored_rows, place_graph
 from topo_spn.models.template.file import TemplateFileError
 from topo_spn.models.template.instance_spn import InstanceSPN
 from topo_spn.models.template.map_beliefs import MapBP
+from topo_spn.models.template import model as template_model_module
 from topo_spn.models.template.model import PACKING_DRIFT, TemplateModel, TemplateModelError
 from topo_spn.spn.io import save_spn
 from topo_spn.spn.learning import FitConfig
@@ -445,3 +446,20 @@ def test_inference_asked_to_stop_is_abandoned_and_the_next_query_is_unaffected(m
         np.testing.assert_allclose(again.marginals, expected.marginals, atol=5e-3)
         np.testing.assert_array_equal(again.mpe, expected.mpe)
         assert again.log_likelihood == pytest.approx(expected.log_likelihood, abs=1e-5)
+
+
+def test_the_structure_cache_is_bounded_by_places_and_keeps_the_newest(model, floors, monkeypatch) -> None:
+    """Revisions of a large growing map would each keep their state in the cache: past
+    CACHE_PLACES places in all, the oldest go, but never the newest (what the next revision
+    is repaired from)."""
+    monkeypatch.setattr(template_model_module, "CACHE_PLACES", 2 * len(floors[4]) + 1)
+    model.clear_cache()
+    revisions = list(growing_revisions(floors[4], np.random.default_rng(4), first=len(floors[4]) - 6))
+    for revision in revisions:
+        model.infer(revision)
+        assert sum(s.partitions.num_places for s in model._cache.values()) <= 2 * len(floors[4]) + 1
+    assert len(model._cache) == 2
+    assert model._structure(revisions[-1], None, 0).updates == len(revisions) - 1  # still repaired from the previous
+    monkeypatch.setattr(template_model_module, "CACHE_PLACES", 1)
+    model.infer(floors[3])
+    assert len(model._cache) == 1  # the newest stays whatever the budget

@@ -54,7 +54,11 @@ from topo_spn.spn.model import SPN, LogWeights
 from topo_spn.spn.structure import SPNConfig
 
 DEFAULT_SEED = 0
-CACHE_SIZE = 16  # instance SPNs kept per model (distinct map structures / K / seeds)
+CACHE_SIZE = 16  # instance SPNs kept per model (distinct map structures / K / seeds) ...
+# ... and at most this many places over all of them (the newest is always kept): each keeps
+# its answers, gradient table and BP state, about 5 MB per 1,000 places with K = 40, so
+# sixteen revisions of a growing 10,000-place map would hold 0.8 GB for nothing
+CACHE_PLACES = 50_000
 # A map whose structure is not cached is partitioned incrementally from the latest cached
 # one (its previous revision, docs/design.md "Growing maps") when its changed and removed
 # places are at most this share of its places (an unrelated map is partitioned afresh).
@@ -301,7 +305,9 @@ class TemplateModel:
             )
         if key is not None:
             self._cache[key] = structure
-            while len(self._cache) > CACHE_SIZE:
+            while len(self._cache) > 1 and (
+                len(self._cache) > CACHE_SIZE or sum(s.partitions.num_places for s in self._cache.values()) > CACHE_PLACES
+            ):
                 self._cache.popitem(last=False)
         return structure
 
