@@ -11,7 +11,7 @@ import torch
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
-from topo_spn.models.template.factor import TemplateFactor
+from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, TemplateFactor
 from topo_spn.models.template.map_beliefs import BPSettings, MapBP
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
@@ -236,16 +236,20 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
 
 
 def test_small_templates_are_tabulated_and_give_the_slot_sums_of_their_spn() -> None:
-    """The default rule tabulates pairs and threes, not larger templates; the table's slot
-    sums equal dS/dlam of the SPN (autograd through its upward pass)."""
+    """The default rule tabulates pairs and threes for every batch, and a larger template
+    (whose joint is small enough) for small batches only; every path's slot sums equal dS/dlam
+    of the SPN (autograd through its upward pass): the tables', the sweep's and the SPN's."""
     spns = template_spns(["star", "three", "pair", "singleton"])
     made = factors(spns)
-    assert [made[name].table is not None for name in ("star", "three", "pair")] == [False, True, True]
+    assert [made[name].table is not None for name in ("star", "three", "pair")] == [True, True, True]
+    assert [made[name].table_always for name in ("star", "three", "pair")] == [False, True, True]
     rng = np.random.default_rng(5)
-    for name in ("three", "pair", "star"):
-        lam = torch.from_numpy(rng.random((4, spns[name].num_vars, C)))
+    small = SMALL_BATCH_ENTRIES // made["star"].table.numel()
+    for name, rows in (("three", 4), ("pair", 4), ("star", 4), ("star", small + 1)):  # the star: swept, then SPN passes
+        lam = torch.from_numpy(rng.random((rows, spns[name].num_vars, C)))
         with torch.enable_grad():
             leaf = lam.clone().requires_grad_(True)
             (expected,) = torch.autograd.grad(spns[name].log_likelihood(leaf).exp().sum(), leaf)
         torch.testing.assert_close(made[name].slot_sums(lam), expected)
         torch.testing.assert_close(TemplateFactor.of(spns[name], tabulate=name == "star").slot_sums(lam), expected)
+    assert factors(spns, tabulate=False)["star"].table is None

@@ -13,6 +13,14 @@ whole table per row, so only templates of at most three places are tabulated. Me
 classes 0.37 / 19 ms against 1.7 / 55 ms; but four places with 5 classes 49 ms against
 24 ms and five with 4 classes 119 ms against 59 ms at 20,000 rows (docs/design.md,
 "Map-wide beliefs").
+
+A larger template whose table is small enough is tabulated too, but its table serves only
+small batches: a growing map's warm BP updates few occurrences at a time, and there an SPN
+pass costs its fixed overhead whatever the rows. For those the slot sums are one contraction
+down the slots and one back up (reverse mode, every slot in one sweep). Measured for six
+slots (one thread, random SPNs): 4 classes 0.25 / 0.81 ms at 5 / 50 rows against 1.08 /
+1.28 ms as SPN passes, but 50 ms against 10 ms at 2,000 rows; 5 classes 0.40 ms against 1.09
+ms at 5 rows. Hence the ``SMALL_BATCH_ENTRIES`` bound on rows x table entries.
 """
 
 from __future__ import annotations
@@ -26,30 +34,33 @@ from torch import Tensor
 
 from topo_spn.spn.model import SPN, LogWeights
 
-TABLE_SLOTS = 3  # templates of at most this many places are tabulated ...
-TABLE_ENTRIES = 2**15  # ... when their joint has at most this many states (memory)
+TABLE_SLOTS = 3  # templates of at most this many places always use their table ...
+TABLE_ENTRIES = 2**15  # ... which any template gets when its joint has at most this many states (memory)
+SMALL_BATCH_ENTRIES = 2**18  # a larger template's table serves batches of at most this many rows x entries
 
 
 @dataclass(frozen=True)
 class TemplateFactor:
-    """One template's SPN and weights, its slot marginals ``log q_{T,s}`` [|T|, C] and, for a
-    small template, its joint table [C] * |T| (``None``: slot sums come from SPN passes)."""
+    """One template's SPN and weights, its slot marginals ``log q_{T,s}`` [|T|, C] and, where
+    it is small enough, its joint table [C] * |T| (``None``: slot sums come from SPN passes),
+    used for every batch when ``table_always``, else for small batches only."""
 
     spn: SPN
     weights: LogWeights
     log_slot_marginals: Tensor
     table: Tensor | None
+    table_always: bool = True
 
     @classmethod
     def of(cls, spn: SPN, weights: LogWeights | None = None, tabulate: bool | None = None) -> TemplateFactor:
-        """The factor of ``spn`` (frozen ``weights`` by default), tabulated if ``tabulate``
-        (default: for at most ``TABLE_SLOTS`` places and ``TABLE_ENTRIES`` joint states)."""
+        """The factor of ``spn`` (frozen ``weights`` by default), its table used for every
+        batch if ``tabulate``, never if False; default: for at most ``TABLE_SLOTS`` places, and
+        for small batches of larger templates, within ``TABLE_ENTRIES`` joint states."""
         weights = spn.frozen_log_weights() if weights is None else weights
         size, c = spn.num_vars, spn.num_states
-        if tabulate is None:
-            tabulate = size <= TABLE_SLOTS and c**size <= TABLE_ENTRIES
+        always = size <= TABLE_SLOTS if tabulate is None else tabulate
         table = None
-        if tabulate:
+        if c**size <= TABLE_ENTRIES if tabulate is None else tabulate:
             states = torch.tensor(list(itertools.product(range(c), repeat=size)))
             one_hot = torch.nn.functional.one_hot(states, c).to(spn.dtype)
             with torch.no_grad():
@@ -57,13 +68,15 @@ class TemplateFactor:
         ones = torch.ones(1, size, c, dtype=spn.dtype)
         _, grad = spn.log_likelihood_and_grad(ones, weights)
         q = grad[0] / grad[0].sum(dim=1, keepdim=True)
-        return cls(spn, weights, q.clamp_min(1e-30).log(), table)
+        return cls(spn, weights, q.clamp_min(1e-30).log(), table, always)
 
     def slot_sums(self, lam: Tensor) -> Tensor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
         joint over every assignment with slot s in state c, each weighted by the product of
         the other slots' ``lam`` (S_T is multilinear, so ``lam_s`` itself does not enter)."""
-        if self.table is None:
+        if self.table is not None and not self.table_always and lam.shape[0] * self.table.numel() <= SMALL_BATCH_ENTRIES:
+            return _swept_slot_sums(self.table, lam)
+        if self.table is None or not self.table_always:
             log_value, grad = self.spn.log_likelihood_and_grad(lam, self.weights)  # grad of log S_T
             return grad * log_value.exp()[:, None, None]
         size = lam.shape[1]
@@ -75,3 +88,22 @@ class TemplateFactor:
             spec = f"{letters}," + ",".join(f"z{letters[t]}" for t in others) + f"->z{letters[s]}"
             sums.append(torch.einsum(spec, self.table, *(operands[t] for t in others)))
         return torch.stack(sums, dim=1)
+
+
+def _swept_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+    """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C]: the
+    table contracted with the slots from the last one down (``suffix[j]`` [B, C^j]: slots j ..
+    |T|-1 summed out), then an adjoint carried up from the first slot, so that slot j's sum
+    is its prefix's adjoint against ``suffix[j + 1]``."""
+    batch, size, c = lam.shape
+    suffix: list[Tensor | None] = [None] * (size + 1)
+    suffix[size - 1] = (table.reshape(c ** (size - 1), c) @ lam[:, size - 1].T).T
+    for j in range(size - 2, 0, -1):
+        suffix[j] = (suffix[j + 1].view(batch, c**j, c) * lam[:, j, None, :]).sum(dim=2)
+    sums = [suffix[1]]
+    adjoint = lam[:, 0]
+    for j in range(1, size - 1):
+        sums.append(torch.bmm(adjoint[:, None, :], suffix[j + 1].view(batch, c**j, c))[:, 0])
+        adjoint = (adjoint[:, :, None] * lam[:, j, None, :]).reshape(batch, c ** (j + 1))
+    sums.append(adjoint @ table.reshape(c ** (size - 1), c))
+    return torch.stack(sums, dim=1)
