@@ -8,7 +8,7 @@ concerns the newest map it saw), latency publish -> SemanticMap for the answered
 (median / p90) and the node's resident memory at the start and the end. Then the node is
 killed (SIGKILL) and restarted while the map stays latched: time from the new process's
 start to its first SemanticMap, median over ``--restarts``, beside the time this Python
-takes to import torch alone (the floor of any restart).
+takes to import torch alone (the floor of any restart) and what the rest is spent on.
 
     .venv/bin/python bench/ros_load.py [--seconds 20] [--restarts 5]
 """
@@ -92,6 +92,26 @@ def restart_times(client, model_path: Path, latched: TopoMap, restarts: int) -> 
     return times
 
 
+def startup_parts(model_path: Path, latched: TopoMap, repeats: int = 3) -> tuple[float, float, float]:
+    """What a restart spends besides ROS, median seconds: a fresh interpreter importing the
+    node's module (timed from outside, so interpreter start-up counts), loading the model
+    file, and its first (cold) inference on the latched map."""
+    from topo_spn.models.loading import load_model
+
+    starts, loads, infers = [], [], []
+    for _ in range(repeats):
+        begin = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import topo_spn.ros.inference_node"], check=True)
+        starts.append(time.perf_counter() - begin)
+        begin = time.perf_counter()
+        model = load_model(model_path, "template")
+        loads.append(time.perf_counter() - begin)
+        begin = time.perf_counter()
+        model.infer(latched, partitions=40, seed=0)
+        infers.append(time.perf_counter() - begin)
+    return statistics.median(starts), statistics.median(loads), statistics.median(infers)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=20.0)
@@ -117,6 +137,10 @@ def main() -> int:
                                             capture_output=True, text=True, check=True).stdout) for _ in range(3)]
             print(f"  restart (SIGKILL, new process) to first answer from the latched map: median {statistics.median(times):.2f} s "
                   f"(max {max(times):.2f} s); importing torch alone takes {statistics.median(imports):.2f} s")
+            start, loading, infer = startup_parts(model_path, big)
+            rest = statistics.median(times) - start - loading - infer
+            print(f"  of which: interpreter start and the node's imports {start:.2f} s, model load {loading:.2f} s, "
+                  f"first inference {infer:.2f} s; rclpy, DDS discovery and delivery the remaining {rest:.2f} s")
     finally:
         if node.poll() is None:
             stop_node(node)
