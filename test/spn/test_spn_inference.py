@@ -16,7 +16,7 @@ from spn_reference import (
     random_spn,
 )
 
-from topo_spn.spn import SPN, SPNConfig, evidence_from_states, unknown_evidence
+from topo_spn.spn import SPNConfig, evidence_from_states, unknown_evidence
 from topo_spn.spn import model as model_module
 
 SMALL = {

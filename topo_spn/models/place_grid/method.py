@@ -13,6 +13,7 @@ from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import Beliefs, TrainedModelAdapter
 from topo_spn.models.place_grid.model import PlaceGridConfig, PlaceGridModel, PlaceGridSettings, default_settings_path
 from topo_spn.models.registry import TrainInputs, module_entry
+from topo_spn.models.superseded import StopCheck
 
 if TYPE_CHECKING:
     from topo_spn.evaluation.methods import PlaceMethod

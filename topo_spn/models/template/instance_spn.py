@@ -250,7 +250,7 @@ class InstanceSPN:
         old = {g.group: (a, known) for g, a, known in zip(previous._groups, memory.answers, memory.known)}
         answers, known = [], []
         for g in self._groups:
-            n, size, c = g.index.shape[0], g.index.shape[1], memory.lam.shape[1]
+            n, size = g.index.shape
             if g.group in old:  # rows of new occurrences copy row 0 but are not known
                 rows = torch.from_numpy(np.asarray(kept[g.group], dtype=np.int64))
                 previous_answer, previous_known = old[g.group]

@@ -371,7 +371,7 @@ class TemplateModel:
         ids = topo_map.arrays().ids
         n, c = ids.shape[0], len(self.categories)
         lam = self.evidence(topo_map) if evidence is None else _checked_evidence(evidence, n, c)
-        observed, informed = observed_categories(lam), informed_places(lam)
+        observed = observed_categories(lam)
         k = self.config.partitions if partitions is None else partitions
         if n == 0:
             return TemplateInference(
