@@ -16,6 +16,8 @@ from topo_spn_msgs.msg import TopologicalMap
 from topo_spn.data.grid import OccupancyGrid
 from topo_spn.ros.qos import LATCHED, STREAM
 
+RESEND_S = 2.0  # how long a service request waits for its answer before it is sent again
+
 
 class Client:
     """A node in the test process; ``rclpy`` is initialised for its lifetime."""
@@ -31,6 +33,22 @@ class Client:
         received: list[Any] = []
         self.node.create_subscription(msg_type, topic, received.append, qos)
         return received
+
+    def answer(self, caller: Any, request: Any, what: str, timeout: float = 20.0) -> Any:
+        """The first answer of the service client ``caller`` to ``request``, sent again every
+        RESEND_S until one comes: a request (or its answer) sent before DDS has matched both
+        ends of a new client is lost, even after ``wait_for_service``. A repeated transition
+        is refused once the first is done; the other requests the tests send are idempotent."""
+        assert caller.wait_for_service(timeout_sec=timeout), f"{what} is not offered"
+        deadline = time.monotonic() + timeout
+        futures = []
+        while not (done := [future for future in futures if future.done()]):
+            assert time.monotonic() < deadline, f"no answer of {what} within {timeout} s"
+            futures.append(caller.call_async(request))
+            resend = time.monotonic() + RESEND_S
+            while time.monotonic() < resend and not any(future.done() for future in futures):
+                self.executor.spin_once(timeout_sec=0.05)
+        return done[0].result()
 
     def spin_until(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout

@@ -22,7 +22,6 @@ from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.qos import LATCHED
 
 QUIET_S = 1.0  # how long "nothing is published" is watched for
-RESEND_S = 2.0  # how long a service request waits for its answer before it is sent again
 
 
 class NodeServices:
@@ -33,23 +32,10 @@ class NodeServices:
         self.clients: dict[str, Any] = {}
 
     def call(self, srv_type: type, name: str, request: Any, timeout: float = 20.0) -> Any:
-        """The first answer to ``request``, sent again every RESEND_S until one comes: a request
-        (or its answer) sent before DDS has matched both ends of a new client is lost. A
-        repeated transition is refused once the first is done, and the other requests here
-        are idempotent."""
+        """The node's answer to ``request`` on service ``name`` (see :meth:`Client.answer`)."""
         if name not in self.clients:
             self.clients[name] = self.client.node.create_client(srv_type, f"{self.node}/{name}")
-        caller = self.clients[name]
-        assert caller.wait_for_service(timeout_sec=timeout), f"{self.node}/{name} is not offered"
-        deadline = time.monotonic() + timeout
-        futures = []
-        while not (done := [future for future in futures if future.done()]):
-            assert time.monotonic() < deadline, f"no answer of {name} within {timeout} s"
-            futures.append(caller.call_async(request))
-            resend = time.monotonic() + RESEND_S
-            while time.monotonic() < resend and not any(future.done() for future in futures):
-                self.client.executor.spin_once(timeout_sec=0.05)
-        return done[0].result()
+        return self.client.answer(self.clients[name], request, f"{self.node}/{name}", timeout)
 
     def transition(self, label: str = "", transition_id: int = 0) -> bool:
         return self.call(ChangeState, "change_state", ChangeState.Request(transition=Transition(id=transition_id, label=label))).success

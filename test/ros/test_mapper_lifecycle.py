@@ -55,10 +55,7 @@ class Mapper:
             assert service.wait_for_service(timeout_sec=20), f"no /topo_mapper/{name} service"
 
     def call(self, name: str, **fields):
-        request = SERVICES[name].Request(**fields)
-        future = self.services[name].call_async(request)
-        self.client.spin_until(future.done, 20, f"the {name} answer")
-        return future.result()
+        return self.client.answer(self.services[name], SERVICES[name].Request(**fields), f"/topo_mapper/{name}")
 
     def transition(self, transition_id: int) -> bool:
         return self.call("change_state", transition=Transition(id=transition_id)).success
