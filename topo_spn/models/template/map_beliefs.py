@@ -400,8 +400,11 @@ class MapBP:
         exponent = part.exponents(*evidence, self.settings)[..., 0, 0]  # [B, r]
         counted = ~fixed[part.index].all(dim=1) if skip_clamped else torch.ones(rows.shape[0], dtype=torch.bool)
         exponent = torch.where(counted, exponent, torch.zeros((), dtype=exponent.dtype))
-        delta = (exponent - state.exponent[i][:, rows])[..., None, None] * state.log_mu[i][:, rows]
-        add_at(state.total, 1, part.index.flatten(), delta.flatten(1, 2))
+        held = state.known[i][rows]  # messages never computed are zero: nothing of theirs is in the totals
+        if bool(held.any()):
+            known_rows = rows[held]
+            delta = (exponent[:, held] - state.exponent[i][:, known_rows])[..., None, None] * state.log_mu[i][:, known_rows]
+            add_at(state.total, 1, part.index[held].flatten(), delta.flatten(1, 2))
         state.exponent[i][:, rows] = exponent
         state.counted[i][rows] = counted
         state.again[i][rows] = counted & ((~fixed[part.index] & part.filled).sum(dim=1) >= 2)
