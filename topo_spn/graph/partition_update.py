@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, greedy_cover
+from topo_spn.graph.row_tests import any_marked
 from topo_spn.graph.sorted_keys import symmetric_difference, unique_keys
 from topo_spn.graph.templates import PAD, PlaceGraph, Template, TemplateError
 
@@ -54,14 +55,19 @@ def changed_places(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np
     changed = np.ones(n, dtype=bool)
     changed[new_of_old[new_of_old >= 0]] = False  # places that existed before
     old = new_of_old[np.asarray(previous_edges, dtype=np.int64).reshape(-1, 2)]
-    lost = (old < 0).any(axis=1)  # edges of removed places: the surviving end changed
+    lost = (old[:, 0] < 0) | (old[:, 1] < 0)  # edges of removed places: the surviving end changed
     changed[old[lost].ravel()[old[lost].ravel() >= 0]] = True
-    old = np.sort(old[~lost], axis=1)
-    edges = np.sort(np.asarray(edges, dtype=np.int64).reshape(-1, 2), axis=1)
-    moved = symmetric_difference(old[:, 0] * (n + 1) + old[:, 1], edges[:, 0] * (n + 1) + edges[:, 1])
+    old = old[~lost]
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    moved = symmetric_difference(_edge_keys(old, n + 1), _edge_keys(edges, n + 1))
     changed[moved // (n + 1)] = True
     changed[moved % (n + 1)] = True
     return changed
+
+
+def _edge_keys(edges: np.ndarray, base: int) -> np.ndarray:
+    """One int64 per undirected edge of ``edges`` [E, 2], whichever way round its ends are."""
+    return np.minimum(edges[:, 0], edges[:, 1]) * base + np.maximum(edges[:, 0], edges[:, 1])
 
 
 def update_partitions(
@@ -99,7 +105,7 @@ def update_partitions(
     freed_keys = [(np.arange(k)[:, None] * n + np.nonzero(is_new)[0][None]).ravel()]
     kept_groups = []
     for occ in previous.occurrences:
-        keep = ~dissolving[occ.places].any(axis=1)
+        keep = ~any_marked(dissolving, occ.places)
         gone = renumbered[occ.places[~keep]]
         rows = np.broadcast_to(occ.partition[~keep, None], gone.shape)
         freed_keys.append(rows[gone >= 0] * n + gone[gone >= 0])

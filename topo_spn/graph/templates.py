@@ -109,7 +109,7 @@ class PlaceGraph:
             raise TemplateError(f"edge index out of range for {num_places} places")
         if np.any(edges[:, 0] == edges[:, 1]):
             raise TemplateError("self-loops are not edges of a place graph")
-        low, high = edges.min(axis=1), edges.max(axis=1)
+        low, high = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
         unique = unique_keys(low * num_places + high)  # 1-D keys: much faster than unique rows
         edges = np.stack([unique // num_places, unique % num_places], axis=1)
         table, hubs = _neighbor_table(num_places, np.concatenate([edges, edges[:, ::-1]]), unique)

@@ -28,6 +28,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.row_tests import any_marked
 from topo_spn.graph.sorted_keys import unique_keys
 
 
@@ -134,7 +135,7 @@ def updated_factor_weights(
     for previous_alpha, occ, rows in zip(previous.alphas, partitions.occurrences, kept):
         alpha = np.zeros(rows.size)
         alpha[rows >= 0] = previous_alpha[rows[rows >= 0]]
-        again = (rows >= 0) & touched[occ.places].any(axis=1)
+        again = (rows >= 0) & any_marked(touched, occ.places)
         redo = again | (rows < 0)
         alpha[redo] = _mean_inverse_coverage(occ.places[redo], keys, coverage, n) * strength
         alphas.append(alpha)

@@ -40,6 +40,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.row_tests import any_marked, any_per_row
 from topo_spn.models.template.pattern_memo import PatternMemo, TemplateAnswers
 from topo_spn.spn.model import SPN, LogWeights
 from topo_spn.spn.scatter import add_at
@@ -149,7 +150,7 @@ class InstanceSPN:
             index = torch.where(places >= 0, places, n)  # empty slots read the ones row
             slot_regions = np.append(region_of, -1)[occ.places]  # PAD slots (-1) read -1
             region = slot_regions[:, 0]
-            if np.any((slot_regions != region[:, None]) & (occ.places >= 0)):
+            if any_per_row((slot_regions != region[:, None]) & (occ.places >= 0)).any():
                 raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
             w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
             partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
@@ -284,7 +285,7 @@ class InstanceSPN:
         dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
         answers = []
         for g, old, known in zip(self._groups, memory.answers, memory.known):
-            rows = torch.nonzero(~known | dirty[g.index].any(dim=1))[:, 0]
+            rows = torch.nonzero(~known | torch.from_numpy(any_marked(dirty.numpy(), g.index.numpy())))[:, 0]
             if rows.numel() == 0:
                 answers.append(old)
                 continue

@@ -72,9 +72,11 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.row_tests import any_marked
 from topo_spn.models.superseded import StopCheck, stop_if_asked
 from topo_spn.models.template.factor import TemplateFactor
 from topo_spn.models.template.factor_weights import FactorWeights, factor_weights, updated_factor_weights
+from topo_spn.spn.narrow_softmax import softmax
 from topo_spn.spn.scatter import add_at
 
 UNDAMPED_UPDATES = 8  # damping starts after this many updates without convergence
@@ -244,7 +246,7 @@ class MapBP:
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
-        prior = torch.softmax(self.weights.log_unary_sum, dim=1) * (1 - num_states * floor) + floor
+        prior = softmax(self.weights.log_unary_sum, dim=1) * (1 - num_states * floor) + floor
         self.log_unary = torch.log(prior).to(dtype)
         self._factors = tuple(factors)
         self._state: _State | None = None
@@ -327,7 +329,7 @@ class MapBP:
         dirty = torch.cat([~(lam == state.lam).all(dim=2).all(dim=0), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new
         active = []
         for i, f in enumerate(self._factors):
-            rows = torch.nonzero(dirty[f.index].any(dim=1) | state.stale[i])[:, 0]
+            rows = torch.nonzero(torch.from_numpy(any_marked(dirty.numpy(), f.index.numpy())) | state.stale[i])[:, 0]
             if rows.numel():
                 self._recount(state, i, rows, (clamped, soft), fixed, skip_clamped)
             touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
@@ -373,7 +375,7 @@ class MapBP:
             self._state = state
         incoming = total[:, :n]
         log_cavity = incoming - torch.logsumexp(incoming, dim=2, keepdim=True)
-        marginals = torch.softmax(log_lam[:, :n] + incoming, dim=2)
+        marginals = softmax(log_lam[:, :n] + incoming, dim=2)
         return MapBeliefs(marginals, log_cavity, iterations)
 
     def _fresh_state(self, batch: int) -> _State:
@@ -461,9 +463,10 @@ class MapBP:
 def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
     """[n] bool: which of the occurrences ``rows`` (indices into ``index`` [n, |T|]) hold a
     place marked in ``places`` [N + 1] (only those rows are looked at)."""
-    touching = torch.zeros(index.shape[0], dtype=torch.bool)
-    touching[rows[places[index[rows]].any(dim=1)]] = True
-    return touching
+    touching = np.zeros(index.shape[0], dtype=bool)
+    listed = rows.numpy()
+    touching[listed[any_marked(places.numpy(), index.numpy()[listed])]] = True
+    return torch.from_numpy(touching)
 
 
 def _clamped(lam: Tensor) -> Tensor:
