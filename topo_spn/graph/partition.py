@@ -55,6 +55,11 @@ class Occurrences:
     def __len__(self) -> int:
         return int(self.partition.shape[0])
 
+    def slots_reading(self, row: int) -> np.ndarray:
+        """[n, size] ``places`` with every empty slot pointing at ``row`` instead (the row of
+        ones, or of zeros, that inference keeps after the places' own)."""
+        return np.where(self.places >= 0, self.places, row)
+
 
 @dataclass(frozen=True)
 class PartitionSet:

@@ -42,6 +42,8 @@ def index_map(previous_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """[N_previous] the new index of every previous place (-1 where it was removed)."""
     if ids.size == 0:
         return np.full(previous_ids.size, -1, dtype=np.int64)
+    if previous_ids.size <= ids.size and np.array_equal(ids[: previous_ids.size], previous_ids):
+        return np.arange(previous_ids.size, dtype=np.int64)  # a map that only grew: no search
     order = np.argsort(ids, kind="stable")
     pos = np.minimum(np.searchsorted(ids[order], previous_ids), ids.size - 1)
     return np.where(ids[order][pos] == previous_ids, order[pos], -1).astype(np.int64)

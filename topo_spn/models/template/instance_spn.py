@@ -146,12 +146,12 @@ class InstanceSPN:
             if len(occ) == 0:
                 continue
             spn = spns[occ.template.name]
-            places = torch.from_numpy(occ.places.copy())
-            index = torch.where(places >= 0, places, n)  # empty slots read the ones row
-            slot_regions = np.append(region_of, -1)[occ.places]  # PAD slots (-1) read -1
-            region = slot_regions[:, 0]
-            if any_per_row((slot_regions != region[:, None]) & (occ.places >= 0)).any():
-                raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
+            index = torch.from_numpy(occ.slots_reading(n))  # empty slots read the ones row
+            region = region_of[occ.places[:, 0]]  # the first slot is never empty
+            if self.num_regions > 1:
+                slot_regions = np.append(region_of, -1)[occ.places]  # PAD slots (-1) read -1
+                if any_per_row((slot_regions != region[:, None]) & (occ.places >= 0)).any():
+                    raise ValueError(f"an occurrence of {occ.template.name!r} crosses regions")
             w = weights[occ.template.name] if weights is not None else spn.frozen_log_weights()
             partition, region_t = torch.from_numpy(occ.partition.copy()), torch.from_numpy(region)
             memo = memos.get(occ.template.name) if memos is not None else None

@@ -239,10 +239,9 @@ class MapBP:
         for group, (occ, alpha) in enumerate(zip(partitions.occurrences, self.weights.alphas)):
             if len(occ) == 0 or occ.template.size == 1:
                 continue
-            places = torch.from_numpy(occ.places.copy())
-            filled = places >= 0
+            filled = torch.from_numpy(occ.places >= 0)
             alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
-            factors.append(_Factors(template_factors[occ.template.name], group, torch.where(filled, places, n), filled, alpha_t))
+            factors.append(_Factors(template_factors[occ.template.name], group, torch.from_numpy(occ.slots_reading(n)), filled, alpha_t))
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
@@ -427,7 +426,11 @@ class MapBP:
         renumbered = torch.where(renumbered >= 0, renumbered, self.num_places)  # removed places and PAD: row N
         old_n = previous.num_places
         total = torch.zeros(1, self.num_places + 1, c, dtype=dtype)
-        total.index_add_(1, renumbered[:old_n], old.total[:, :old_n] - previous.log_unary[None])
+        grown = bool(np.array_equal(new_of_old, np.arange(old_n)))  # a map that only grew: places keep their rows
+        if grown:
+            total[:, :old_n] = old.total[:, :old_n] - previous.log_unary[None]
+        else:
+            total.index_add_(1, renumbered[:old_n], old.total[:, :old_n] - previous.log_unary[None])
         state = _State(torch.full((1, self.num_places, c), torch.nan, dtype=dtype), [], [], [], [], [], [], total)
         by_group = {f.group: j for j, f in enumerate(previous._factors)}
         for f in self._factors:
@@ -449,14 +452,18 @@ class MapBP:
             state.counted.append(old.counted[j][source] & ~new)
             state.again.append(old.again[j][source] & ~new)
             state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool)) | new)
-            dissolved = torch.ones(previous._factors[j].index.shape[0], dtype=torch.bool)
-            dissolved[rows[rows >= 0]] = False
-            gone = previous._factors[j].index[dissolved]
-            contribution = old.exponent[j][:, dissolved][..., None, None] * old.log_mu[j][:, dissolved]
+            dissolved = np.ones(previous._factors[j].index.shape[0], dtype=bool)
+            dissolved[kept[f.group][kept[f.group] >= 0]] = False
+            dissolved_rows = torch.from_numpy(np.nonzero(dissolved)[0])
+            gone = previous._factors[j].index.index_select(0, dissolved_rows)
+            contribution = old.exponent[j].index_select(1, dissolved_rows)[..., None, None] * old.log_mu[j].index_select(1, dissolved_rows)
             add_at(total, 1, renumbered[gone].flatten(), -contribution.flatten(1, 2))
         total[0, : self.num_places] += self.log_unary
         total[0, self.num_places] = 0
-        state.lam[0, renumbered[:old_n][renumbered[:old_n] < self.num_places]] = old.lam[0, renumbered[:old_n] < self.num_places]
+        if grown:
+            state.lam[0, :old_n] = old.lam[0]
+        else:
+            state.lam[0, renumbered[:old_n][renumbered[:old_n] < self.num_places]] = old.lam[0, renumbered[:old_n] < self.num_places]
         return state
 
 
