@@ -253,10 +253,12 @@ class InstanceSPN:
         for g in self._groups:
             n, size = g.index.shape
             if g.group in old:  # rows of new occurrences copy row 0 but are not known
-                rows = torch.from_numpy(np.asarray(kept[g.group], dtype=np.int64))
+                rows = np.asarray(kept[g.group], dtype=np.int64)
+                source = np.maximum(rows, 0)
                 previous_answer, previous_known = old[g.group]
-                answers.append(TemplateAnswers(*(None if f is None else f.index_select(1, rows.clamp_min(0)) for f in previous_answer.fields())))
-                known.append(previous_known[rows.clamp_min(0)] & (rows >= 0))
+                source_t = torch.from_numpy(source)
+                answers.append(TemplateAnswers(*(None if f is None else f.index_select(1, source_t) for f in previous_answer.fields())))
+                known.append(torch.from_numpy(previous_known.numpy()[source] & (rows >= 0)))  # numpy: 3x torch's bool gather
             else:
                 answers.append(TemplateAnswers(
                     torch.zeros(1, n, dtype=memory.lam.dtype), None, torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long)
@@ -265,12 +267,18 @@ class InstanceSPN:
         lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
         survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
         lam[survived[survived >= 0]] = memory.lam[survived >= 0]
-        # one gather: new places read the old PAD row, which does not matter, since every
-        # (partition, place) pair that no kept occurrence covers belongs to a new one, which
-        # the next warm answer evaluates and writes
-        old_of_new = torch.full((self.num_places + 1,), previous.num_places, dtype=torch.long)
-        old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
-        self._memory = _Memory(lam, tuple(answers), tuple(known), memory.table.index_select(1, old_of_new))
+        # New places read the old PAD row or spare rows, which does not matter: every
+        # (partition, place) pair that no kept occurrence covers belongs to a new
+        # occurrence, which the next warm answer evaluates and writes.
+        if np.array_equal(new_of_old, np.arange(previous.num_places)) and memory.table.shape[1] > self.num_places:
+            table = memory.table  # a map that only grew, within the spare rows: taken over, not copied
+            previous._memory = None
+        else:
+            old_of_new = torch.full((self.num_places + 1,), previous.num_places, dtype=torch.long)
+            old_of_new[survived[survived >= 0]] = torch.nonzero(survived >= 0)[:, 0]
+            table = memory.table.new_zeros(1, _rows_with_spare(self.num_places), *memory.table.shape[2:])
+            torch.index_select(memory.table, 1, old_of_new, out=table[:, : self.num_places + 1])
+        self._memory = _Memory(lam, tuple(answers), tuple(known), table)
 
     def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], Tensor]:
         """Every group's per-occurrence values and MPE answers, and the jacobian table that
@@ -313,12 +321,15 @@ class InstanceSPN:
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
     def _jacobian_table(self, answers: list[TemplateAnswers], batch: int) -> Tensor:
-        """[B, N + 1, K, C]: each place's gradient in its occurrence of each partition (every
-        partition covers every place exactly once; row N: PAD slots). Place-major, so that
-        renumbering the places of a map's next revision copies whole rows."""
+        """[B, N + 1 (+ spare), K, C]: each place's gradient in its occurrence of each
+        partition (every partition covers every place exactly once; row N: PAD slots).
+        Place-major, so that renumbering the places of a map's next revision copies whole
+        rows; a one-row table has spare rows after those, so that the next revision of a map
+        that only grew takes it over without a copy (:meth:`inherit`)."""
         c = answers[0].jacobian.shape[-1] if answers else 1
         dtype = answers[0].jacobian.dtype if answers else torch.float32
-        table = torch.zeros(batch, self.num_places + 1, self.num_partitions, c, dtype=dtype)
+        rows = _rows_with_spare(self.num_places) if batch == 1 else self.num_places + 1
+        table = torch.zeros(batch, rows, self.num_partitions, c, dtype=dtype)
         for g, a in zip(self._groups, answers):
             _write_jacobians(table, g, a.jacobian, None)
         return table
@@ -326,7 +337,7 @@ class InstanceSPN:
     def _backward(self, table: Tensor, weights: Tensor) -> Tensor:
         """[W, B, N, C]: for each of W weightings [W, B, R * K] of the mixture components, the
         sum over partitions of (the weight of the place's component) x (its gradient there,
-        ``table`` [B, N + 1, K, C]): dlogS/dlam when the weights are the posterior. One
+        ``table`` [B, >= N + 1, K, C]): dlogS/dlam when the weights are the posterior. One
         contraction over K, however few occurrences changed since the last query."""
         w, b = weights.shape[:2]
         per_place = weights.view(w, b, self.num_regions, self.num_partitions)[:, :, self._place_region]  # [W, B, N, K]
@@ -361,7 +372,12 @@ class _Memory:
     lam: Tensor
     answers: tuple[TemplateAnswers, ...]
     known: tuple[Tensor, ...]
-    table: Tensor  # [1, N + 1, K, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+    table: Tensor  # [1, N + 1 + spare, K, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+
+
+def _rows_with_spare(num_places: int) -> int:
+    """Rows of a one-row jacobian table: the places, the PAD row and a quarter more."""
+    return num_places + 1 + num_places // 4 + 16
 
 
 def _one_place_forms(spn: SPN, weights: LogWeights, memo: PatternMemo | None) -> tuple[Tensor, Tensor]:
@@ -379,7 +395,7 @@ def _one_place_forms(spn: SPN, weights: LogWeights, memo: PatternMemo | None) ->
 
 def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | None) -> None:
     """Write the gradients ``jacobian`` [B, r, |T|, C] of group ``g``'s occurrences ``rows``
-    (None: all) into ``table`` [B, N + 1, K, C] at (place, partition) of every slot."""
+    (None: all) into ``table`` [B, >= N + 1, K, C] at (place, partition) of every slot."""
     partition, index = (g.partition, g.index) if rows is None else (g.partition[rows], g.index[rows])
     table[:, index, partition[:, None].expand_as(index)] = jacobian
 

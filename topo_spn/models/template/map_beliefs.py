@@ -443,15 +443,14 @@ class MapBP:
                 state.again.append(torch.zeros(count, dtype=torch.bool))
                 state.stale.append(torch.ones(count, dtype=torch.bool))
                 continue
-            rows = torch.from_numpy(np.asarray(kept[f.group], dtype=np.int64))
-            new, source = rows < 0, rows.clamp_min(0)
-            new_rows = torch.nonzero(new)[:, 0]
-            state.log_mu.append(old.log_mu[j].index_select(1, source).index_fill_(1, new_rows, 0))
-            state.exponent.append(old.exponent[j].index_select(1, source).index_fill_(1, new_rows, 0))
-            state.known.append(old.known[j][source] & ~new)
-            state.counted.append(old.counted[j][source] & ~new)
-            state.again.append(old.again[j][source] & ~new)
-            state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool)) | new)
+            rows = np.asarray(kept[f.group], dtype=np.int64)
+            new, source = rows < 0, np.maximum(rows, 0)
+            new_rows, source_t = torch.from_numpy(np.nonzero(new)[0]), torch.from_numpy(source)
+            state.log_mu.append(old.log_mu[j].index_select(1, source_t).index_fill_(1, new_rows, 0))
+            state.exponent.append(old.exponent[j].index_select(1, source_t).index_fill_(1, new_rows, 0))
+            for flags, previous_flags in ((state.known, old.known), (state.counted, old.counted), (state.again, old.again)):
+                flags.append(torch.from_numpy(previous_flags[j].numpy()[source] & ~new))  # numpy: 3x torch's bool gather
+            state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool) | new))
             dissolved = np.ones(previous._factors[j].index.shape[0], dtype=bool)
             dissolved[kept[f.group][kept[f.group] >= 0]] = False
             dissolved_rows = torch.from_numpy(np.nonzero(dissolved)[0])
