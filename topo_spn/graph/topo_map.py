@@ -334,7 +334,8 @@ class TopoMap:
         np.maximum.at(last, inverse.ravel(), np.arange(keys.size))  # each edge's last occurrence
         order = np.lexsort((first, low[first]))
         first, last = first[order], last[order]
-        pairs = np.sort(index[first], axis=1)
+        ends = index[first]
+        pairs = np.stack([np.minimum(ends[:, 0], ends[:, 1]), np.maximum(ends[:, 0], ends[:, 1])], axis=1)  # np.sort(axis=1): 8x slower
         topo_map._arrays = MapArrays(
             ids=ids.copy(),
             positions=positions.copy(),
