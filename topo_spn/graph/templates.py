@@ -350,8 +350,8 @@ class Template(ABC):
     def _scored_orders(self, graph: PlaceGraph, places: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every symmetric order of each occurrence [P, S, size] and its score [P, S]."""
         variants = places[:, self.symmetries]
-        scores = np.stack([self.order_score(graph, variants[:, s]) for s in range(variants.shape[1])], axis=1)
-        return variants, scores
+        count, orders, size = variants.shape  # scored as one batch of rows: one call, not one per order
+        return variants, self.order_score(graph, variants.reshape(count * orders, size)).reshape(count, orders)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
