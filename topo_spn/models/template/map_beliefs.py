@@ -333,7 +333,7 @@ class MapBP:
                 self._recount(state, i, rows, (clamped, soft), fixed, skip_clamped)
             touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
             touched[rows] = True
-            active.append(state.counted[i] & (~state.known[i] | touched))
+            active.append(torch.nonzero(state.counted[i] & (~state.known[i] | touched))[:, 0])
         total, log_mu = state.total, state.log_mu
         free = ~fixed
         again: list[Tensor] | None = None  # rows of the occurrences that can change again
@@ -343,19 +343,20 @@ class MapBP:
             change = total if in_turn else torch.zeros_like(total)  # what the next template reads
             moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
             for i, f in enumerate(self._factors):
-                if not bool(active[i].any()):
+                rows = active[i]  # indices, not masks: a mask over every occurrence costs a pass per use
+                if rows.numel() == 0:
                     continue
-                part = f.subset(active[i])
-                exponent = state.exponent[i][:, active[i]][..., None, None]
-                old = log_mu[i][:, active[i]]
+                part = f.subset(rows)
+                exponent = state.exponent[i].index_select(1, rows)[..., None, None]
+                old = log_mu[i].index_select(1, rows)
                 new = part.messages(total[:, part.index] + log_lam[:, part.index] - exponent * old)
                 if damping:
                     new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
                 step = new - old
                 changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
-                log_mu[i][:, active[i]] = new
-                state.known[i] |= active[i]
+                log_mu[i].index_copy_(1, rows, new)
+                state.known[i][rows] = True
                 add_at(change, 1, part.index.flatten(), (exponent * step).flatten(1, 2))
                 moved[part.index[changed].flatten()] = True
             if not in_turn:
@@ -467,12 +468,10 @@ class MapBP:
 
 
 def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
-    """[n] bool: which of the occurrences ``rows`` (indices into ``index`` [n, |T|]) hold a
-    place marked in ``places`` [N + 1] (only those rows are looked at)."""
-    touching = np.zeros(index.shape[0], dtype=bool)
+    """The occurrences among ``rows`` (ascending indices into ``index`` [n, |T|]) that hold
+    a place marked in ``places`` [N + 1], ascending (only those rows are looked at)."""
     listed = rows.numpy()
-    touching[listed[any_marked(places.numpy(), index.numpy()[listed])]] = True
-    return torch.from_numpy(touching)
+    return torch.from_numpy(listed[any_marked(places.numpy(), index.numpy()[listed])])
 
 
 def _clamped(lam: Tensor) -> Tensor:
