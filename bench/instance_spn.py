@@ -46,7 +46,7 @@ from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.partition import partition_graph
-from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
+from topo_spn.graph.partition_update import structure_change, update_partitions
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import label_evidence, labels
@@ -146,9 +146,8 @@ def _growing_rows(
             if parts is None:
                 parts = partition_graph(graph, templates, model.config.partitions, np.random.default_rng(0))
             else:
-                new_of_old = index_map(previous.ids, arrays.ids)
-                changed = changed_places(previous.ids, previous.edges, arrays.ids, arrays.edges)
-                parts = update_partitions(parts, new_of_old, changed, graph, templates, np.random.default_rng(i)).partitions
+                change = structure_change(previous.ids, previous.edges, arrays.ids, arrays.edges)
+                parts = update_partitions(parts, change.new_of_old, change.changed, graph, templates, np.random.default_rng(i)).partitions
             partitioning = (time.perf_counter() - start) * 1e3
             previous = arrays
             if i >= 3:  # the first revisions are partitioned from scratch

@@ -13,7 +13,7 @@ import scipy.sparse.csgraph
 
 from test_partition import is_connected  # pytest puts this folder on sys.path (no __init__.py)
 from topo_spn.graph.partition import PartitionSet, partition_graph
-from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
+from topo_spn.graph.partition_update import index_map, structure_change, update_partitions
 from topo_spn.graph.templates import PAD, TABLE_DEGREE, PlaceGraph, pick_available_neighbors, template_list
 
 DEFAULT = ["isolated", "pair_of_threes", "three", "pair", "singleton"]
@@ -199,7 +199,7 @@ def test_revisions_of_hub_graphs_stay_exact_covers_of_real_occurrences(seed) -> 
         extra = np.concatenate([np.stack([np.full(5, hub), rng.integers(0, n, 5)], axis=1), rng.integers(0, n, (5, 2))])
         new_edges = np.concatenate([edges, extra[extra[:, 0] != extra[:, 1]]])
         new_graph = PlaceGraph.from_edges(n, new_edges)
-        changed = changed_places(ids, graph.edges, ids, new_graph.edges)
+        changed = structure_change(ids, graph.edges, ids, new_graph.edges).changed
         parts = update_partitions(parts, index_map(ids, ids), changed, new_graph, templates, rng).partitions
         assert_valid(n, new_edges, new_graph, parts)
         edges, graph = new_edges, new_graph
@@ -305,6 +305,6 @@ def test_normal_maps_partition_bit_for_bit_as_before(key) -> None:
     new_graph = PlaceGraph.from_edges(n, np.concatenate([edges, extra[extra[:, 0] != extra[:, 1]]]))
     assert new_graph.hubs is None
     ids = np.arange(n)
-    changed = changed_places(ids, graph.edges, ids, new_graph.edges)
+    changed = structure_change(ids, graph.edges, ids, new_graph.edges).changed
     update = update_partitions(parts, index_map(ids, ids), changed, new_graph, templates, np.random.default_rng(seed + 20))
     assert (digest(parts), digest(update.partitions)) == EXPECTED[key]

@@ -8,7 +8,7 @@ import pytest
 
 from test_partition import is_connected, random_graph  # pytest puts this folder on sys.path
 from topo_spn.graph.partition import partition_graph
-from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
+from topo_spn.graph.partition_update import index_map, structure_change, update_partitions
 from topo_spn.graph.templates import PlaceGraph, TemplateError, template_list
 
 NAMES = ["isolated", "pair_of_threes", "three", "pair", "singleton"]
@@ -85,7 +85,7 @@ def test_random_edits_keep_exact_covers_of_valid_occurrences(seed: int) -> None:
         revisions.edit()
         new_ids, new_edges, new_graph = revisions.arrays()
         new_of_old = index_map(ids, new_ids)
-        changed = changed_places(ids, edges, new_ids, new_edges)
+        changed = structure_change(ids, edges, new_ids, new_edges).changed
         update = update_partitions(parts, new_of_old, changed, new_graph, templates, rng)
         assert_valid(new_graph, update.partitions)
         for old, new, kept in zip(parts.occurrences, update.partitions.occurrences, update.kept):
@@ -103,9 +103,20 @@ def test_changed_places_are_new_places_and_the_ends_of_edges_added_or_lost() -> 
     new_ids = np.array([14, 13, 12, 11])  # 10 removed, 14 added, order changed
     new_edges = np.array([[3, 2], [2, 1], [0, 1]])  # 11-12, 12-13 (kept), 14-13 (new)
     np.testing.assert_array_equal(index_map(ids, new_ids), [-1, 3, 2, 1])
-    np.testing.assert_array_equal(changed_places(ids, edges, new_ids, new_edges), [True, True, False, True])
-    same = changed_places(ids, edges, ids[::-1], 3 - edges)  # renumbered only
-    assert not same.any()
+    np.testing.assert_array_equal(structure_change(ids, edges, new_ids, new_edges).changed, [True, True, False, True])
+    same = structure_change(ids, edges, ids[::-1], 3 - edges)  # renumbered only
+    assert not same.changed.any() and same.lost == 0 and same.added.shape == (0, 2) and not same.only_grew
+    change = structure_change(ids, edges, new_ids, new_edges)
+    assert change.lost == 1 and change.added.tolist() == [[0, 1]] and not change.only_grew  # 10-11 lost with 10
+
+
+def test_a_map_that_only_grew_says_so_and_names_its_new_edges() -> None:
+    ids, edges = np.array([10, 11, 12]), np.array([[0, 1], [1, 2]])
+    grown = structure_change(ids, edges, np.array([10, 11, 12, 20]), np.array([[1, 0], [2, 1], [3, 2], [0, 2]]))
+    assert grown.only_grew and grown.lost == 0
+    assert grown.added.tolist() == [[0, 2], [2, 3]] and grown.changed.tolist() == [True, False, True, True]
+    rewired = structure_change(ids, edges, np.array([10, 11, 12, 20]), np.array([[0, 1], [2, 3]]))  # 11-12 gone
+    assert rewired.lost == 1 and not rewired.only_grew
 
 
 def test_an_unchanged_map_keeps_every_occurrence() -> None:
@@ -130,7 +141,7 @@ def test_updates_are_deterministic_for_a_given_sequence() -> None:
             revisions.edit()
             new_ids, new_edges, graph = revisions.arrays()
             update = update_partitions(
-                parts, index_map(ids, new_ids), changed_places(ids, edges, new_ids, new_edges), graph, template_list(NAMES), rng
+                parts, index_map(ids, new_ids), structure_change(ids, edges, new_ids, new_edges).changed, graph, template_list(NAMES), rng
             )
             ids, edges, parts = new_ids, new_edges, update.partitions
         return [occ.places for occ in parts.occurrences]

@@ -22,7 +22,7 @@ import numpy as np
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, greedy_cover
 from topo_spn.graph.row_tests import any_marked
-from topo_spn.graph.sorted_keys import symmetric_difference, unique_keys
+from topo_spn.graph.sorted_keys import differences, unique_keys
 from topo_spn.graph.templates import PAD, PlaceGraph, Template, TemplateError
 
 
@@ -49,22 +49,41 @@ def index_map(previous_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return np.where(ids[order][pos] == previous_ids, order[pos], -1).astype(np.int64)
 
 
-def changed_places(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """[N] bool: the places that are new or gained or lost an edge (``edges`` as index pairs
+@dataclass(frozen=True)
+class StructureChange:
+    """What a map's next revision changed in its structure: ``new_of_old`` (see
+    :func:`index_map`), the ``changed`` places [N] (bool: new, or gained or lost an edge),
+    the edges ``added`` [A, 2] (index pairs into the new revision) and how many edges were
+    ``lost`` (removed, or with a removed end)."""
+
+    new_of_old: np.ndarray
+    changed: np.ndarray
+    added: np.ndarray
+    lost: int
+
+    @property
+    def only_grew(self) -> bool:
+        """Whether every previous place kept its index and every previous edge is still there."""
+        return self.lost == 0 and bool(np.array_equal(self.new_of_old, np.arange(self.new_of_old.size)))
+
+
+def structure_change(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np.ndarray, edges: np.ndarray) -> StructureChange:
+    """The :class:`StructureChange` from one revision to the next (``edges`` as index pairs
     into their own revision's ``ids``)."""
     n = ids.size
     new_of_old = index_map(previous_ids, ids)
     changed = np.ones(n, dtype=bool)
     changed[new_of_old[new_of_old >= 0]] = False  # places that existed before
     old = new_of_old[np.asarray(previous_edges, dtype=np.int64).reshape(-1, 2)]
-    lost = (old[:, 0] < 0) | (old[:, 1] < 0)  # edges of removed places: the surviving end changed
-    changed[old[lost].ravel()[old[lost].ravel() >= 0]] = True
-    old = old[~lost]
+    dangling = (old[:, 0] < 0) | (old[:, 1] < 0)  # edges of removed places: the surviving end changed
+    changed[old[dangling].ravel()[old[dangling].ravel() >= 0]] = True
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    moved = symmetric_difference(_edge_keys(old, n + 1), _edge_keys(edges, n + 1))
-    changed[moved // (n + 1)] = True
-    changed[moved % (n + 1)] = True
-    return changed
+    removed, added = differences(_edge_keys(old[~dangling], n + 1), _edge_keys(edges, n + 1))
+    for moved in (removed, added):
+        changed[moved // (n + 1)] = True
+        changed[moved % (n + 1)] = True
+    added_edges = np.stack([added // (n + 1), added % (n + 1)], axis=1)
+    return StructureChange(new_of_old, changed, added_edges, int(dangling.sum()) + removed.size)
 
 
 def _edge_keys(edges: np.ndarray, base: int) -> np.ndarray:
@@ -83,7 +102,7 @@ def update_partitions(
 ) -> PartitionUpdate:
     """Partitions of ``graph`` from ``previous`` (the partitions of the previous revision):
     ``new_of_old`` maps its places to ``graph``'s (-1: removed, see :func:`index_map`),
-    ``changed`` [N] marks the places whose edges changed (see :func:`changed_places`).
+    ``changed`` [N] marks the places whose edges changed (see :func:`structure_change`).
     Occurrences within ``grow`` hops of a changed place, or holding a removed one, are
     dissolved; ``templates`` (the list ``previous`` was made with) cover what they free."""
     names = [occ.template.name for occ in previous.occurrences]
@@ -112,7 +131,7 @@ def update_partitions(
         rows = np.broadcast_to(occ.partition[~keep, None], gone.shape)
         freed_keys.append(rows[gone >= 0] * n + gone[gone >= 0])
         index = np.nonzero(keep)[0]
-        places = occ.places[index]
+        places = np.take(occ.places, index, axis=0)  # 4x occ.places[index] on rows this narrow
         kept_groups.append((index, occ.partition[index], places if same_numbers else renumbered[places]))
     keys = unique_keys(np.concatenate(freed_keys))  # partition-major, as np.nonzero(available) lists them
     freed_part, freed_place = keys // max(n, 1), keys % max(n, 1)

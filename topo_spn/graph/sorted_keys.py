@@ -31,16 +31,19 @@ def unique_keys_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return ordered[first], order[first], inverse
 
 
-def symmetric_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The values in exactly one of ``a`` and ``b``, ascending (``np.setxor1d``)."""
-    ordered = np.sort(np.concatenate([unique_keys(a), unique_keys(b)]))
-    if ordered.size == 0:
-        return ordered
-    lonely = np.ones(ordered.size, dtype=bool)
-    repeated = ordered[1:] == ordered[:-1]
-    lonely[1:] &= ~repeated
-    lonely[:-1] &= ~repeated
-    return ordered[lonely]
+def differences(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the values of ``a`` not in ``b``, those of ``b`` not in ``a``), each distinct and
+    ascending (``np.setdiff1d`` both ways): two look-ups of sorted keys, no sort of both
+    together."""
+    a, b = unique_keys(a), unique_keys(b)
+    return a[~_contained(a, b)], b[~_contained(b, a)]
+
+
+def _contained(values: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """[n] bool: whether each of ``values`` is among the sorted ``keys``."""
+    if keys.size == 0:
+        return np.zeros(values.size, dtype=bool)
+    return keys[np.minimum(np.searchsorted(keys, values), keys.size - 1)] == values
 
 
 def _first_of_run(ordered: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "graph"))
 from test_partition_update import NAMES, Revisions  # noqa: E402  (the graph tests' revision generator)
 from topo_spn.graph.partition import PartitionSet, partition_graph  # noqa: E402
-from topo_spn.graph.partition_update import changed_places, index_map, update_partitions  # noqa: E402
+from topo_spn.graph.partition_update import index_map, structure_change, update_partitions  # noqa: E402
 from topo_spn.graph.templates import template_list  # noqa: E402
 from topo_spn.models.template.factor_weights import FactorWeights, factor_weights, updated_factor_weights  # noqa: E402
 
@@ -74,7 +74,7 @@ def test_weights_updated_through_random_edits_equal_fresh_ones(seed: int) -> Non
         revisions.edit()
         new_ids, new_edges, new_graph = revisions.arrays()
         new_of_old = index_map(ids, new_ids)
-        update = update_partitions(parts, new_of_old, changed_places(ids, edges, new_ids, new_edges), new_graph, templates, rng)
+        update = update_partitions(parts, new_of_old, structure_change(ids, edges, new_ids, new_edges).changed, new_graph, templates, rng)
         step = updated_factor_weights(weights, parts, update.partitions, new_edges, update.kept, new_of_old, log_qs, 1.0)
         fresh = factor_weights(update.partitions, new_edges, log_qs, 1.0)
         assert_same(step.weights, list(fresh.alphas), fresh.log_unary_sum.numpy())

@@ -307,6 +307,7 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
         result = model.infer(revision, evidence=lam)
         structure = model._structure(revision, None, 0)
         structure.partitions.check_exact_cover()
+        np.testing.assert_array_equal(structure.regions, place_graph(revision).components())  # carried over, not recounted
         lam_t = torch.from_numpy(lam).to(torch.float32)[None]
         scratch = InstanceSPN(structure.partitions, model.spns, model._weights, regions=place_graph(revision).components())
         expected, expected_mpe = scratch.answer(lam_t)

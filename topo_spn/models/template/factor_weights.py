@@ -120,10 +120,11 @@ def updated_factor_weights(
     for old, occ, rows, log_q in zip(previous_partitions.occurrences, partitions.occurrences, kept, log_qs):
         dissolved = np.ones(len(old), dtype=bool)
         dissolved[rows[rows >= 0]] = False
-        _add_unaries(log_unary_sum, renumbered[old.places[dissolved]], log_q, -1.0 / k)  # removed places: -1
-        added = occ.places[rows < 0]
+        dissolved_places = np.take(old.places, np.nonzero(dissolved)[0], axis=0)  # np.take: 4x fancy indexing on narrow rows
+        _add_unaries(log_unary_sum, renumbered[dissolved_places], log_q, -1.0 / k)  # removed places: -1
+        added = np.take(occ.places, np.nonzero(rows < 0)[0], axis=0)
         _add_unaries(log_unary_sum, added, log_q, 1.0 / k)
-        gone = edge_of_old[_internal_edges(old.places[dissolved], previous.edge_keys, old_n)[1]]  # edges it counted
+        gone = edge_of_old[_internal_edges(dissolved_places, previous.edge_keys, old_n)[1]]  # edges it counted
         changes += [(gone[gone >= 0], -1), (_internal_edges(added, keys, n)[1], 1)]
     for edge, sign in changes:
         np.add.at(coverage, edge, sign)
@@ -137,7 +138,7 @@ def updated_factor_weights(
         alpha[rows >= 0] = previous_alpha[rows[rows >= 0]]
         again = (rows >= 0) & any_marked(touched, occ.places)
         redo = again | (rows < 0)
-        alpha[redo] = _mean_inverse_coverage(occ.places[redo], keys, coverage, n) * strength
+        alpha[redo] = _mean_inverse_coverage(np.take(occ.places, np.nonzero(redo)[0], axis=0), keys, coverage, n) * strength
         alphas.append(alpha)
         recomputed.append(again)
     weights = FactorWeights(n, keys, coverage, tuple(alphas), log_unary_sum[:n])

@@ -471,7 +471,7 @@ def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
     """The occurrences among ``rows`` (ascending indices into ``index`` [n, |T|]) that hold
     a place marked in ``places`` [N + 1], ascending (only those rows are looked at)."""
     listed = rows.numpy()
-    return torch.from_numpy(listed[any_marked(places.numpy(), index.numpy()[listed])])
+    return torch.from_numpy(listed[any_marked(places.numpy(), np.take(index.numpy(), listed, axis=0))])
 
 
 def _clamped(lam: Tensor) -> Tensor:

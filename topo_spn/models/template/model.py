@@ -24,14 +24,16 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from topo_spn.graph.grown_components import grown_components
 from topo_spn.graph.partition import PartitionSet, partition_graph
-from topo_spn.graph.partition_update import changed_places, index_map, update_partitions
+from topo_spn.graph.partition_update import structure_change, update_partitions
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.errors import ModelError
@@ -282,26 +284,29 @@ class TemplateModel:
         graph = place_graph(topo_map)
         templates = template_list(self.config.templates)
         previous = self._latest_structure(k, attempts, seed) if key is not None else None
-        update = None
+        update, change = None, None
         if previous is not None and previous.updates < FULL_REPARTITION_EVERY and previous.density <= previous.baseline * (1 + PACKING_DRIFT):
-            new_of_old = index_map(previous.ids, arrays.ids)
-            changed = changed_places(previous.ids, previous.edges, arrays.ids, arrays.edges)
-            if changed.sum() + (new_of_old < 0).sum() <= INCREMENTAL_SHARE * arrays.num_places:
+            change = structure_change(previous.ids, previous.edges, arrays.ids, arrays.edges)
+            if change.changed.sum() + (change.new_of_old < 0).sum() <= INCREMENTAL_SHARE * arrays.num_places:
                 rng = np.random.default_rng([seed, int(key[1][:8], 16)])  # deterministic per sequence of maps
-                update = update_partitions(previous.partitions, new_of_old, changed, graph, templates, rng)
+                update = update_partitions(previous.partitions, change.new_of_old, change.changed, graph, templates, rng)
         if update is None:
             parts = partition_graph(graph, templates, k, np.random.default_rng(seed), attempts)
         else:
             parts = update.partitions
-        instance = InstanceSPN(parts, self.spns, self._weights, regions=graph.components(), memos=self._memos)
-        if update is not None:
-            instance.inherit(previous.instance, update.kept, new_of_old)
-        if update is None:
-            structure = _Structure(parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), 0, _density(parts))
+        if change is not None and change.only_grew:
+            regions = grown_components(previous.regions, arrays.num_places, change.added)
         else:
-            origin = (previous, update.kept, new_of_old)
+            regions = graph.components()
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos)
+        if update is not None:
+            instance.inherit(previous.instance, update.kept, change.new_of_old)
+        if update is None:
+            structure = _Structure(parts, arrays.edges, regions, instance, arrays.ids, (k, attempts, seed), 0, _density(parts))
+        else:
+            origin = (previous, update.kept, change.new_of_old)
             structure = _Structure(
-                parts, arrays.edges, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, previous.baseline, origin
+                parts, arrays.edges, regions, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, previous.baseline, origin
             )
         if key is not None:
             self._cache[key] = structure
@@ -427,6 +432,7 @@ class _Structure:
 
     partitions: PartitionSet
     edges: np.ndarray
+    regions: np.ndarray  # [N] the map's connected component of each place
     instance: InstanceSPN
     ids: np.ndarray  # place ids, in the order of the partitions' place indices
     settings: tuple[int, int, int]  # K, attempts, seed
@@ -437,7 +443,7 @@ class _Structure:
     origin: tuple[_Structure, tuple[np.ndarray, ...], np.ndarray] | None = None
     _map_bp: MapBP | None = None
 
-    @property
+    @cached_property
     def density(self) -> float:
         return _density(self.partitions)
 
