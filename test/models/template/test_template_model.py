@@ -323,6 +323,32 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
     assert compared >= len(revisions) // 2
 
 
+def test_a_revision_whose_answers_its_successor_took_over_still_answers_exactly(model, floors) -> None:
+    """A grown map's next revision takes over the instance SPN's gradient table instead of
+    copying it; asked again, the earlier revision (still cached) answers from scratch, and
+    the same as a fresh instance SPN over its partitions."""
+    model.clear_cache()
+    floor = floors[4]
+    revisions = list(growing_revisions(floor, np.random.default_rng(7), first=len(floor) - 4))
+    lams = [model.evidence(r) for r in revisions]
+    for revision, lam in zip(revisions, lams):
+        model.infer(revision, evidence=lam)
+    earlier = model._structure(revisions[-2], None, 0)
+    assert earlier.instance._memory is None  # handed to its successor
+    again = model.infer(revisions[-2], evidence=lams[-2])
+    lam_t = torch.from_numpy(lams[-2]).to(torch.float32)[None]
+    scratch = InstanceSPN(earlier.partitions, model.spns, model._weights, regions=place_graph(revisions[-2]).components())
+    expected, expected_mpe = scratch.answer(lam_t)
+    assert again.log_likelihood == pytest.approx(float(expected.log_likelihood[0]), abs=1e-5)
+    np.testing.assert_array_equal(again.mpe, expected_mpe.assignment[0].numpy())
+    observed = ~np.isnan(again.place_novelty)  # read from the gradient table
+    np.testing.assert_allclose(again.place_novelty[observed], expected.log_loo_ratio[0].double().numpy()[observed], atol=1e-5)
+    latest = model.infer(revisions[-1], evidence=lams[-1])  # and the newest is unaffected
+    scratch = InstanceSPN(model._structure(revisions[-1], None, 0).partitions, model.spns, model._weights,
+                          regions=place_graph(revisions[-1]).components())
+    assert latest.log_likelihood == pytest.approx(float(scratch.answer(torch.from_numpy(lams[-1]).to(torch.float32)[None])[0].log_likelihood[0]), abs=1e-5)
+
+
 def test_bp_state_carried_across_revisions_adds_up_to_its_messages(model, floors) -> None:
     """The totals BP keeps in place from one revision to the next (dissolved occurrences'
     messages taken out, exponents re-weighed where alphas or evidence changed) equal the
