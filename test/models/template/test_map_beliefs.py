@@ -11,7 +11,7 @@ import torch
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
-from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, TemplateFactor
+from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor
 from topo_spn.models.template.map_beliefs import BPSettings, MapBP
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
@@ -236,16 +236,19 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
 
 
 def test_small_templates_are_tabulated_and_give_the_slot_sums_of_their_spn() -> None:
-    """The default rule tabulates pairs and threes for every batch, and a larger template
-    (whose joint is small enough) for small batches only; every path's slot sums equal dS/dlam
-    of the SPN (autograd through its upward pass): the tables', the sweep's and the SPN's."""
+    """The default rule tabulates pairs and threes for every batch (swept while the batch is
+    small, contracted slot by slot above), and a larger template (whose joint is small enough)
+    for small batches only; every path's slot sums equal dS/dlam of the SPN (autograd through
+    its upward pass): the tables', the sweep's and the SPN's."""
     spns = template_spns(["star", "three", "pair", "singleton"])
     made = factors(spns)
     assert [made[name].table is not None for name in ("star", "three", "pair")] == [True, True, True]
     assert [made[name].table_always for name in ("star", "three", "pair")] == [False, True, True]
     rng = np.random.default_rng(5)
     small = SMALL_BATCH_ENTRIES // made["star"].table.numel()
-    for name, rows in (("three", 4), ("pair", 4), ("star", 4), ("star", small + 1)):  # the star: swept, then SPN passes
+    swept = SWEPT_ENTRIES // made["three"].table.numel()
+    cases = (("three", 4), ("three", swept + 1), ("pair", 4), ("star", 4), ("star", small + 1))
+    for name, rows in cases:  # small batches swept; then a three's slot contractions, a star's SPN passes
         lam = torch.from_numpy(rng.random((rows, spns[name].num_vars, C)))
         with torch.enable_grad():
             leaf = lam.clone().requires_grad_(True)

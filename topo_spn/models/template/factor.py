@@ -21,6 +21,12 @@ down the slots and one back up (reverse mode, every slot in one sweep). Measured
 slots (one thread, random SPNs): 4 classes 0.25 / 0.81 ms at 5 / 50 rows against 1.08 /
 1.28 ms as SPN passes, but 50 ms against 10 ms at 2,000 rows; 5 classes 0.40 ms against 1.09
 ms at 5 rows. Hence the ``SMALL_BATCH_ENTRIES`` bound on rows x table entries.
+
+The same sweep also beats the per-slot contractions of a pair's or a three's table while a
+batch is small: ``torch.einsum`` costs its setup per call. Measured (5 classes, one thread):
+a three at 5 / 50 / 1,000 rows 67 / 91 / 309 us swept against 158 / 169 / 297 us as
+einsums, 1,051 against 681 us at 4,000 rows; a pair 26 / 28 / 126 us against 65 / 71 /
+231 us up to 4,000 rows. Hence ``SWEPT_ENTRIES``, where the two cross for a three.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from topo_spn.spn.model import SPN, LogWeights
 TABLE_SLOTS = 3  # templates of at most this many places always use their table ...
 TABLE_ENTRIES = 2**15  # ... which any template gets when its joint has at most this many states (memory)
 SMALL_BATCH_ENTRIES = 2**18  # a larger template's table serves batches of at most this many rows x entries
+SWEPT_ENTRIES = 2**17  # a small template's table is swept (not contracted slot by slot) up to this many rows x entries
 
 
 @dataclass(frozen=True)
@@ -74,8 +81,10 @@ class TemplateFactor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
         joint over every assignment with slot s in state c, each weighted by the product of
         the other slots' ``lam`` (S_T is multilinear, so ``lam_s`` itself does not enter)."""
-        if self.table is not None and not self.table_always and lam.shape[0] * self.table.numel() <= SMALL_BATCH_ENTRIES:
-            return _swept_slot_sums(self.table, lam)
+        if self.table is not None and lam.shape[1] >= 2:
+            bound = SWEPT_ENTRIES if self.table_always else SMALL_BATCH_ENTRIES
+            if lam.shape[0] * self.table.numel() <= bound:
+                return _swept_slot_sums(self.table, lam)
         if self.table is None or not self.table_always:
             log_value, grad = self.spn.log_likelihood_and_grad(lam, self.weights)  # grad of log S_T
             return grad * log_value.exp()[:, None, None]
