@@ -16,6 +16,13 @@ def test_any_and_all_per_row_match_numpy(width: int) -> None:
     assert np.array_equal(all_per_row(mask), mask.all(axis=1))
 
 
+def test_rows_are_the_last_axis_whatever_the_leading_ones() -> None:
+    mask = np.random.default_rng(2).random((3, 40, 5)) < 0.6  # [batch, places, categories]
+    assert np.array_equal(any_per_row(mask), mask.any(axis=-1))
+    assert np.array_equal(all_per_row(mask), mask.all(axis=-1))
+    assert all_per_row(np.zeros((2, 3, 0), dtype=bool)).shape == (2, 3)
+
+
 def test_any_per_row_leaves_its_input_alone() -> None:
     mask = np.array([[True, False], [False, False]])
     result = any_per_row(mask)

@@ -1,13 +1,14 @@
-"""Per-row *any* / *all* of narrow 2-D masks (template slots, the two ends of an edge),
-one column at a time.
+"""Per-row *any* / *all* of narrow masks (template slots, the two ends of an edge, a
+place's categories), one column of the last axis at a time.
 
-Why not ``mask.any(axis=1)``: numpy reduces a short last axis row by row, and torch's
+Why not ``mask.any(axis=-1)``: numpy reduces a short last axis row by row, and torch's
 ``any(dim=1)`` over a gathered mask pays its gather twice over. A growing map's update
-asks these of every template occurrence several times (about 100,000 x 3 slots at
-10,000 places and K = 40): ``any(axis=1)`` there costs 2.1 ms, OR-ing the three columns
-0.4 ms, and a torch gather-and-any 1.2 ms against 0.35 ms for numpy's ``take`` and the
-columns (docs/design.md, "Growing maps"). Torch callers pass ``tensor.numpy()`` (a view:
-CPU tensors share their memory with numpy).
+asks these of every template occurrence several times (about 100,000 x 3 slots at 10,000
+places and K = 40): ``any(axis=1)`` there costs 2.1 ms, OR-ing the three columns 0.4 ms,
+and a torch gather-and-any 1.2 ms against 0.35 ms for numpy's ``take`` and the columns.
+Over 10,000 evidence rows of 5 categories, ``observed_categories`` took 0.59 ms with
+``np.all(axis=-1)`` and 0.27 ms by columns (docs/design.md, "Growing maps"). Torch callers
+pass ``tensor.numpy()`` (a view: CPU tensors share their memory with numpy).
 """
 
 from __future__ import annotations
@@ -16,24 +17,24 @@ import numpy as np
 
 
 def any_per_row(mask: np.ndarray) -> np.ndarray:
-    """[R] whether each row of ``mask`` [R, W] holds a True (``mask.any(axis=1)``)."""
+    """[...] whether each row (last axis) of ``mask`` [..., W] holds a True (``mask.any(axis=-1)``)."""
     mask = np.asarray(mask, dtype=bool)
-    if mask.shape[1] == 0:
-        return np.zeros(mask.shape[0], dtype=bool)
-    result = mask[:, 0].copy()
-    for column in range(1, mask.shape[1]):
-        result |= mask[:, column]
+    if mask.shape[-1] == 0:
+        return np.zeros(mask.shape[:-1], dtype=bool)
+    result = mask[..., 0].copy()
+    for column in range(1, mask.shape[-1]):
+        result |= mask[..., column]
     return result
 
 
 def all_per_row(mask: np.ndarray) -> np.ndarray:
-    """[R] whether every entry of each row of ``mask`` [R, W] is True (``mask.all(axis=1)``)."""
+    """[...] whether every entry of each row (last axis) of ``mask`` [..., W] is True (``mask.all(axis=-1)``)."""
     mask = np.asarray(mask, dtype=bool)
-    if mask.shape[1] == 0:
-        return np.ones(mask.shape[0], dtype=bool)
-    result = mask[:, 0].copy()
-    for column in range(1, mask.shape[1]):
-        result &= mask[:, column]
+    if mask.shape[-1] == 0:
+        return np.ones(mask.shape[:-1], dtype=bool)
+    result = mask[..., 0].copy()
+    for column in range(1, mask.shape[-1]):
+        result &= mask[..., column]
     return result
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from topo_spn.graph.row_tests import all_per_row
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.errors import ModelError
 
@@ -56,13 +57,13 @@ def label_evidence(labels: np.ndarray, num_categories: int) -> np.ndarray:
 
 def observed_categories(lam: np.ndarray) -> np.ndarray:
     """[N] the clamped category of each one-hot row of ``lam``, -1 for other rows."""
-    one_hot = np.all((lam == 0) | (lam == 1), axis=-1) & (lam.sum(axis=-1) == 1)
+    one_hot = all_per_row((lam == 0) | (lam == 1)) & (lam.sum(axis=-1) == 1)
     return np.where(one_hot, lam.argmax(axis=-1), -1)
 
 
 def informed_places(lam: np.ndarray) -> np.ndarray:
     """[N] places whose row says anything (not constant): the ones a likelihood is about."""
-    return ~np.all(lam == lam[..., :1], axis=-1)
+    return ~all_per_row(lam == lam[..., :1])
 
 
 def labels(topo_map: TopoMap, categories: tuple[str, ...]) -> np.ndarray:
