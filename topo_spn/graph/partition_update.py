@@ -49,6 +49,12 @@ def index_map(previous_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return np.where(ids[order][pos] == previous_ids, order[pos], -1).astype(np.int64)
 
 
+def numbering_kept(new_of_old: np.ndarray) -> bool:
+    """Whether every previous place kept its index (``new_of_old`` from :func:`index_map`):
+    the map only grew or stayed, so per-place state can keep its rows."""
+    return bool(np.array_equal(new_of_old, np.arange(np.size(new_of_old))))
+
+
 @dataclass(frozen=True)
 class StructureChange:
     """What a map's next revision changed in its structure: ``new_of_old`` (see
@@ -64,7 +70,7 @@ class StructureChange:
     @property
     def only_grew(self) -> bool:
         """Whether every previous place kept its index and every previous edge is still there."""
-        return self.lost == 0 and bool(np.array_equal(self.new_of_old, np.arange(self.new_of_old.size)))
+        return self.lost == 0 and numbering_kept(self.new_of_old)
 
 
 def structure_change(previous_ids: np.ndarray, previous_edges: np.ndarray, ids: np.ndarray, edges: np.ndarray) -> StructureChange:
@@ -118,7 +124,7 @@ def update_partitions(
     # dissolve its occurrences (in the region, or removed), and its new index
     dissolving = np.append(np.where(new_of_old >= 0, region[np.maximum(new_of_old, 0)], True), False)
     renumbered = np.append(new_of_old, PAD)
-    same_numbers = bool(np.array_equal(new_of_old, np.arange(new_of_old.size)))  # a map that only grew
+    same_numbers = numbering_kept(new_of_old)  # a map that only grew
     # what the kept occurrences leave free: new places in every partition, and the
     # surviving places of the dissolved occurrences (no pass over K x N to find them)
     is_new = np.ones(n, dtype=bool)

@@ -18,23 +18,22 @@ import numpy as np
 
 def any_per_row(mask: np.ndarray) -> np.ndarray:
     """[...] whether each row (last axis) of ``mask`` [..., W] holds a True (``mask.any(axis=-1)``)."""
-    mask = np.asarray(mask, dtype=bool)
-    if mask.shape[-1] == 0:
-        return np.zeros(mask.shape[:-1], dtype=bool)
-    result = mask[..., 0].copy()
-    for column in range(1, mask.shape[-1]):
-        result |= mask[..., column]
-    return result
+    return _fold_columns(mask, np.logical_or, False)
 
 
 def all_per_row(mask: np.ndarray) -> np.ndarray:
     """[...] whether every entry of each row (last axis) of ``mask`` [..., W] is True (``mask.all(axis=-1)``)."""
+    return _fold_columns(mask, np.logical_and, True)
+
+
+def _fold_columns(mask: np.ndarray, combine: np.ufunc, empty: bool) -> np.ndarray:
+    """The columns of ``mask`` [..., W] combined in place one after another (``empty`` when W = 0)."""
     mask = np.asarray(mask, dtype=bool)
     if mask.shape[-1] == 0:
-        return np.ones(mask.shape[:-1], dtype=bool)
+        return np.full(mask.shape[:-1], empty, dtype=bool)
     result = mask[..., 0].copy()
     for column in range(1, mask.shape[-1]):
-        result &= mask[..., column]
+        combine(result, mask[..., column], out=result)
     return result
 
 

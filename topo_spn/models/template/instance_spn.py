@@ -40,6 +40,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.partition_update import numbering_kept
 from topo_spn.graph.row_tests import any_marked, any_per_row
 from topo_spn.models.template.pattern_memo import PatternMemo, TemplateAnswers
 from topo_spn.spn.model import SPN, LogWeights
@@ -270,7 +271,7 @@ class InstanceSPN:
         # New places read the old PAD row or spare rows, which does not matter: every
         # (partition, place) pair that no kept occurrence covers belongs to a new
         # occurrence, which the next warm answer evaluates and writes.
-        if np.array_equal(new_of_old, np.arange(previous.num_places)) and memory.table.shape[2] > self.num_places:
+        if numbering_kept(new_of_old) and memory.table.shape[2] > self.num_places:
             table = memory.table  # a map that only grew, within the spare rows: taken over, not copied
             previous._memory = None
         else:

@@ -72,6 +72,7 @@ import torch
 from torch import Tensor
 
 from topo_spn.graph.partition import PartitionSet
+from topo_spn.graph.partition_update import numbering_kept
 from topo_spn.graph.row_tests import any_marked
 from topo_spn.models.superseded import StopCheck, stop_if_asked
 from topo_spn.models.template.factor import TemplateFactor
@@ -427,7 +428,7 @@ class MapBP:
         renumbered = torch.where(renumbered >= 0, renumbered, self.num_places)  # removed places and PAD: row N
         old_n = previous.num_places
         total = torch.zeros(1, self.num_places + 1, c, dtype=dtype)
-        grown = bool(np.array_equal(new_of_old, np.arange(old_n)))  # a map that only grew: places keep their rows
+        grown = numbering_kept(new_of_old)  # a map that only grew: places keep their rows
         if grown:
             total[:, :old_n] = old.total[:, :old_n] - previous.log_unary[None]
         else:
