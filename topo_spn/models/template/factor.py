@@ -18,15 +18,15 @@ A larger template whose table is small enough is tabulated too, but its table se
 small batches: a growing map's warm BP updates few occurrences at a time, and there an SPN
 pass costs its fixed overhead whatever the rows. For those the slot sums are one contraction
 down the slots and one back up (reverse mode, every slot in one sweep). Measured for six
-slots (one thread, random SPNs): 4 classes 0.25 / 0.81 ms at 5 / 50 rows against 1.08 /
-1.28 ms as SPN passes, but 50 ms against 10 ms at 2,000 rows; 5 classes 0.40 ms against 1.09
-ms at 5 rows. Hence the ``SMALL_BATCH_ENTRIES`` bound on rows x table entries.
+slots and 4 classes (one thread, the default model's template): 0.34 / 0.64 / 1.11 / 2.04 /
+3.84 ms at 16 / 64 / 128 / 256 / 512 rows against 1.20 / 1.46 / 1.73 / 2.22 / 3.34 ms as
+SPN passes. Hence the ``SMALL_BATCH_ENTRIES`` bound on rows x table entries (256 rows there).
 
 The same sweep also beats the per-slot contractions of a pair's or a three's table while a
-batch is small: ``torch.einsum`` costs its setup per call. Measured (5 classes, one thread):
-a three at 5 / 50 / 1,000 rows 67 / 91 / 309 us swept against 158 / 169 / 297 us as
-einsums, 1,051 against 681 us at 4,000 rows; a pair 26 / 28 / 126 us against 65 / 71 /
-231 us up to 4,000 rows. Hence ``SWEPT_ENTRIES``, where the two cross for a three.
+batch is small: ``torch.einsum`` costs its setup per call. Measured (4 classes, one thread):
+a three at 5 / 500 / 4,000 / 10,000 rows 0.12 / 0.22 / 1.01 / 2.34 ms swept against 0.30 /
+0.41 / 0.98 / 2.09 ms as einsums; a pair 0.02 / 0.04 / 0.27 / 0.62 ms against 0.07 / 0.16 /
+0.38 / 0.73 ms. Hence ``SWEPT_ENTRIES``, where the two cross for a three.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from topo_spn.spn.model import SPN, LogWeights
 
 TABLE_SLOTS = 3  # templates of at most this many places always use their table ...
 TABLE_ENTRIES = 2**15  # ... which any template gets when its joint has at most this many states (memory)
-SMALL_BATCH_ENTRIES = 2**18  # a larger template's table serves batches of at most this many rows x entries
-SWEPT_ENTRIES = 2**17  # a small template's table is swept (not contracted slot by slot) up to this many rows x entries
+SMALL_BATCH_ENTRIES = 2**20  # a larger template's table serves batches of at most this many rows x entries
+SWEPT_ENTRIES = 2**18  # a small template's table is swept (not contracted slot by slot) up to this many rows x entries
 
 
 @dataclass(frozen=True)
@@ -103,16 +103,19 @@ def _swept_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C]: the
     table contracted with the slots from the last one down (``suffix[j]`` [B, C^j]: slots j ..
     |T|-1 summed out), then an adjoint carried up from the first slot, so that slot j's sum
-    is its prefix's adjoint against ``suffix[j + 1]``."""
+    is its prefix's adjoint against ``suffix[j + 1]``. Every step is a batched matrix-vector
+    product over rows laid out contiguously: summing a short last axis of a strided view
+    instead took twice as long for six slots."""
     batch, size, c = lam.shape
+    flat = table.reshape(c ** (size - 1), c)
     suffix: list[Tensor | None] = [None] * (size + 1)
-    suffix[size - 1] = (table.reshape(c ** (size - 1), c) @ lam[:, size - 1].T).T
+    suffix[size - 1] = lam[:, size - 1] @ flat.T
     for j in range(size - 2, 0, -1):
-        suffix[j] = (suffix[j + 1].view(batch, c**j, c) * lam[:, j, None, :]).sum(dim=2)
+        suffix[j] = torch.bmm(suffix[j + 1].view(batch, c**j, c), lam[:, j, :, None])[..., 0]
     sums = [suffix[1]]
     adjoint = lam[:, 0]
     for j in range(1, size - 1):
         sums.append(torch.bmm(adjoint[:, None, :], suffix[j + 1].view(batch, c**j, c))[:, 0])
         adjoint = (adjoint[:, :, None] * lam[:, j, None, :]).reshape(batch, c ** (j + 1))
-    sums.append(adjoint @ table.reshape(c ** (size - 1), c))
+    sums.append(adjoint @ flat)
     return torch.stack(sums, dim=1)
