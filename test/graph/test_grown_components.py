@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topo_spn.graph.grown_components import grown_components
+from topo_spn.graph.grown_components import FEW_JOINS, grown_components
 from topo_spn.graph.partition_update import structure_change
 from topo_spn.graph.templates import PlaceGraph
 
@@ -16,14 +16,15 @@ def _random_edges(num_places: int, count: int, rng: np.random.Generator) -> np.n
 
 
 @pytest.mark.parametrize("seed", range(25))
-def test_growing_a_random_map_keeps_the_components_of_a_fresh_count(seed: int) -> None:
+@pytest.mark.parametrize("most_added", [6, 3 * FEW_JOINS])  # joined one by one, and by scipy
+def test_growing_a_random_map_keeps_the_components_of_a_fresh_count(seed: int, most_added: int) -> None:
     rng = np.random.default_rng(seed)
     num_places = int(rng.integers(1, 40))
     edges = _random_edges(num_places, int(rng.integers(0, 30)), rng)  # several components, isolated places
     labels = PlaceGraph.from_edges(num_places, edges).components()
     for _ in range(6):
         grown = num_places + int(rng.integers(0, 5))
-        added = _random_edges(grown, int(rng.integers(0, 6)), rng)
+        added = _random_edges(grown, int(rng.integers(0, most_added)), rng)
         new_edges = np.concatenate([edges, added])
         change = structure_change(np.arange(num_places), edges, np.arange(grown), new_edges)
         assert change.only_grew

@@ -83,8 +83,8 @@ def factor_weights(partitions: PartitionSet, edges: np.ndarray, log_qs: Sequence
         alphas = list(np.split(strength * total / np.maximum(count, 1), np.cumsum(sizes)[:-1]))
     c = log_qs[0].shape[1] if log_qs else 0
     log_unary_sum = torch.zeros(n + 1, c, dtype=torch.float64)
-    for occ, log_q in zip(partitions.occurrences, log_qs):
-        _add_unaries(log_unary_sum, occ.places, log_q, 1.0 / k)
+    if log_qs:
+        _add_unaries(log_unary_sum, _SlotRows.of([occ.places for occ in partitions.occurrences]), _slot_table(log_qs), 1.0 / k)
     return FactorWeights(n, keys, coverage, tuple(alphas), log_unary_sum[:n])
 
 
@@ -116,31 +116,38 @@ def updated_factor_weights(
     log_unary_sum = torch.zeros(n + 1, previous.log_unary_sum.shape[1], dtype=torch.float64)
     moved = renumbered[:old_n] >= 0
     log_unary_sum[renumbered[:old_n][moved]] = previous.log_unary_sum[torch.from_numpy(moved)]
-    changes = []
-    for old, occ, rows, log_q in zip(previous_partitions.occurrences, partitions.occurrences, kept, log_qs):
-        dissolved = np.ones(len(old), dtype=bool)
-        dissolved[rows[rows >= 0]] = False
-        dissolved_places = np.take(old.places, np.nonzero(dissolved)[0], axis=0)  # np.take: 4x fancy indexing on narrow rows
-        _add_unaries(log_unary_sum, renumbered[dissolved_places], log_q, -1.0 / k)  # removed places: -1
-        added = np.take(occ.places, np.nonzero(rows < 0)[0], axis=0)
-        _add_unaries(log_unary_sum, added, log_q, 1.0 / k)
-        gone = edge_of_old[_internal_edges(dissolved_places, previous.edge_keys, old_n)[1]]  # edges it counted
-        changes += [(gone[gone >= 0], -1), (_internal_edges(added, keys, n)[1], 1)]
-    for edge, sign in changes:
-        np.add.at(coverage, edge, sign)
+    dissolved, added = [], []
+    for old, occ, rows in zip(previous_partitions.occurrences, partitions.occurrences, kept):
+        gone_rows = np.ones(len(old), dtype=bool)
+        gone_rows[rows[rows >= 0]] = False
+        dissolved.append(np.take(old.places, np.nonzero(gone_rows)[0], axis=0))  # np.take: 4x fancy indexing on narrow rows
+        added.append(np.take(occ.places, np.nonzero(rows < 0)[0], axis=0))
+    dissolved_rows, added_rows = _SlotRows.of(dissolved), _SlotRows.of(added)
+    if log_qs:
+        table = _slot_table(log_qs)
+        _add_unaries(log_unary_sum, dissolved_rows.renumbered(renumbered), table, -1.0 / k)  # removed places: -1
+        _add_unaries(log_unary_sum, added_rows, table, 1.0 / k)
+    gone = edge_of_old[_internal_edges(dissolved_rows.places, previous.edge_keys, old_n)[1]]  # edges they counted
+    gone = gone[gone >= 0]
+    new = _internal_edges(added_rows.places, keys, n)[1]
+    np.add.at(coverage, gone, -1)
+    np.add.at(coverage, new, 1)
     touched = np.zeros(n + 1, dtype=bool)  # ends of the edges whose coverage changed; row n: PAD
-    changed_edges = unique_keys(np.concatenate([edge for edge, _ in changes])) if changes else np.zeros(0, dtype=np.int64)
+    changed_edges = unique_keys(np.concatenate([gone, new]))
     touched[keys[changed_edges] // (n + 1)] = True
     touched[keys[changed_edges] % (n + 1)] = True
-    alphas, recomputed = [], []
+    alphas, recomputed, redo = [], [], []
     for previous_alpha, occ, rows in zip(previous.alphas, partitions.occurrences, kept):
         alpha = np.zeros(rows.size)
         alpha[rows >= 0] = previous_alpha[rows[rows >= 0]]
         again = (rows >= 0) & any_marked(touched, occ.places)
-        redo = again | (rows < 0)
-        alpha[redo] = _mean_inverse_coverage(np.take(occ.places, np.nonzero(redo)[0], axis=0), keys, coverage, n) * strength
+        redo.append(np.nonzero(again | (rows < 0))[0])
         alphas.append(alpha)
         recomputed.append(again)
+    redo_rows = _SlotRows.of([np.take(occ.places, rows, axis=0) for occ, rows in zip(partitions.occurrences, redo)])
+    means = np.split(_mean_inverse_coverage(redo_rows.places, keys, coverage, n) * strength, np.cumsum([r.size for r in redo])[:-1])
+    for alpha, rows, mean in zip(alphas, redo, means):
+        alpha[rows] = mean
     weights = FactorWeights(n, keys, coverage, tuple(alphas), log_unary_sum[:n])
     return WeightsUpdate(weights, tuple(recomputed))
 
@@ -182,11 +189,47 @@ def _mean_inverse_coverage(places: np.ndarray, keys: np.ndarray, coverage: np.nd
     return total / np.maximum(np.bincount(row, minlength=places.shape[0]), 1)
 
 
-def _add_unaries(log_unary_sum: Tensor, places: np.ndarray, log_q: Tensor, scale: float) -> None:
-    """Add ``scale`` x the slot log-marginals ``log_q`` [|T|, C] at the filled slots of
-    ``places`` [m, |T|] (-1: skipped) to ``log_unary_sum`` [N + 1, C]."""
-    filled = places >= 0
+@dataclass(frozen=True)
+class _SlotRows:
+    """Occurrences of several template groups as one batch: ``places`` [m, W] (-1: empty
+    slot, W the widest template) and each row's ``group`` [m]. One pass over all groups'
+    rows instead of one per group: a growing map's update touches few occurrences of each,
+    so per-group calls were most of its cost (updating the weights at 150 places, 3 ms)."""
+
+    places: np.ndarray
+    group: np.ndarray
+
+    @classmethod
+    def of(cls, per_group: Sequence[np.ndarray]) -> _SlotRows:
+        width = max((p.shape[1] for p in per_group), default=1)
+        places = np.full((sum(p.shape[0] for p in per_group), width), -1, dtype=np.int64)
+        start = 0
+        for p in per_group:
+            places[start : start + p.shape[0], : p.shape[1]] = p
+            start += p.shape[0]
+        group = np.repeat(np.arange(len(per_group)), [p.shape[0] for p in per_group])
+        return cls(places, group)
+
+    def renumbered(self, renumbered: np.ndarray) -> _SlotRows:
+        """The same rows with places renumbered (``renumbered[-1]`` must be -1: empty slots stay)."""
+        return _SlotRows(renumbered[self.places], self.group)
+
+
+def _slot_table(log_qs: Sequence[Tensor]) -> Tensor:
+    """[G, W, C] (float64) every group's slot log-marginals, zero past its template's slots."""
+    width = max(q.shape[0] for q in log_qs)
+    table = torch.zeros(len(log_qs), width, log_qs[0].shape[1], dtype=torch.float64)
+    for g, log_q in enumerate(log_qs):
+        table[g, : log_q.shape[0]] = log_q.to(torch.float64)
+    return table
+
+
+def _add_unaries(log_unary_sum: Tensor, rows: _SlotRows, table: Tensor, scale: float) -> None:
+    """Add ``scale`` x each row's slot log-marginals (``table`` [G, W, C] of its group) at its
+    filled slots (-1: skipped) to ``log_unary_sum`` [N + 1, C]."""
+    filled = rows.places >= 0
     if not filled.any():
         return
-    slots = np.broadcast_to(np.arange(places.shape[1]), places.shape)[filled]
-    log_unary_sum.index_add_(0, torch.from_numpy(places[filled]), log_q.to(torch.float64)[torch.from_numpy(slots)] * scale)
+    slots = np.broadcast_to(np.arange(rows.places.shape[1]), rows.places.shape)[filled]
+    groups = np.broadcast_to(rows.group[:, None], rows.places.shape)[filled]
+    log_unary_sum.index_add_(0, torch.from_numpy(rows.places[filled]), table[torch.from_numpy(groups), torch.from_numpy(slots)] * scale)
