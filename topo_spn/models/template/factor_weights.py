@@ -194,7 +194,8 @@ class _SlotRows:
     """Occurrences of several template groups as one batch: ``places`` [m, W] (-1: empty
     slot, W the widest template) and each row's ``group`` [m]. One pass over all groups'
     rows instead of one per group: a growing map's update touches few occurrences of each,
-    so per-group calls were most of its cost (updating the weights at 150 places, 3 ms)."""
+    so the calls cost more than the work (the weights' update of a 150-place map took 2.5 ms
+    group by group, 1.5 ms batched)."""
 
     places: np.ndarray
     group: np.ndarray
