@@ -8,6 +8,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from test_templates import grid_graph  # pytest puts this folder on sys.path (no __init__.py)
+from topo_spn.graph import partition
 from topo_spn.graph.partition import partition_graph, uncovered_vs_attempts
 from topo_spn.graph.templates import PlaceGraph, TemplateError, ThreePath, template_list
 
@@ -67,6 +68,18 @@ def test_keeping_the_best_attempts_lowers_the_occurrence_count() -> None:
     plain = partition_graph(graph, templates, 10, np.random.default_rng(4)).occurrences_per_partition()
     best = partition_graph(graph, templates, 10, np.random.default_rng(4), attempts=40).occurrences_per_partition()
     assert best.mean() < plain.mean()
+
+
+def test_free_degrees_counted_in_one_pass_partition_as_column_by_column(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Small batches count free neighbours in one pass, large ones a column at a time: the
+    same counts, so the same partitions from the same seed."""
+    graph = random_graph(120, np.random.default_rng(5))
+    templates = template_list(TEMPLATE_SETS[0])
+    one_pass = partition_graph(graph, templates, 6, np.random.default_rng(8), attempts=12)
+    monkeypatch.setattr(partition, "FEW_NEIGHBOURS", 0)
+    by_column = partition_graph(graph, templates, 6, np.random.default_rng(8), attempts=12)
+    for x, y in zip(one_pass.occurrences, by_column.occurrences):
+        assert np.array_equal(x.places, y.places) and np.array_equal(x.partition, y.partition)
 
 
 def test_partition_is_reproducible_from_the_seed() -> None:

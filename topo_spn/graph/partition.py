@@ -34,6 +34,8 @@ import numpy as np
 from topo_spn.graph.sorted_keys import unique_keys_inverse
 from topo_spn.graph.templates import PAD, LinkedPair, PlaceGraph, Template, TemplateError
 
+FEW_NEIGHBOURS = 2**16  # free places x max degree up to which free degrees are counted in one pass
+
 
 class PartitionError(RuntimeError):
     """A partition does not cover every place exactly once (a bug, never a data problem), so
@@ -169,7 +171,11 @@ def _free_degree(graph: PlaceGraph, available: np.ndarray, part: np.ndarray, pla
     only: a map's next revision leaves few of them, a fresh partitioning all."""
     num_parts, n = available.shape
     free = np.zeros(num_parts * n + 1, dtype=np.int64)
-    for column in graph.neighbors[place].T:  # D passes: no [free places, D] temporary
+    neighbors = graph.neighbors[place]
+    if neighbors.size <= FEW_NEIGHBOURS:  # a revision's repair: one pass, not D (0.6 -> 0.3 ms per update)
+        free[part * n + place] = ((neighbors >= 0) & available[part[:, None], np.maximum(neighbors, 0)]).sum(axis=1)
+        return free
+    for column in neighbors.T:  # D passes: no [free places, D] temporary
         valid = column >= 0
         free[part * n + place] += valid & available[part, np.maximum(column, 0)]
     return free
