@@ -83,8 +83,10 @@ def factor_weights(partitions: PartitionSet, edges: np.ndarray, log_qs: Sequence
         alphas = list(np.split(strength * total / np.maximum(count, 1), np.cumsum(sizes)[:-1]))
     c = log_qs[0].shape[1] if log_qs else 0
     log_unary_sum = torch.zeros(n + 1, c, dtype=torch.float64)
-    if log_qs:
-        _add_unaries(log_unary_sum, _SlotRows.of([occ.places for occ in partitions.occurrences]), _slot_table(log_qs), 1.0 / k)
+    if log_qs:  # group by group: padding every occurrence to the widest template costs more here than the calls
+        table = _slot_table(log_qs)
+        for g, occ in enumerate(partitions.occurrences):
+            _add_unaries(log_unary_sum, _SlotRows(occ.places, np.full(len(occ), g)), table, 1.0 / k)
     return FactorWeights(n, keys, coverage, tuple(alphas), log_unary_sum[:n])
 
 
@@ -231,6 +233,6 @@ def _add_unaries(log_unary_sum: Tensor, rows: _SlotRows, table: Tensor, scale: f
     filled = rows.places >= 0
     if not filled.any():
         return
-    slots = np.broadcast_to(np.arange(rows.places.shape[1]), rows.places.shape)[filled]
-    groups = np.broadcast_to(rows.group[:, None], rows.places.shape)[filled]
-    log_unary_sum.index_add_(0, torch.from_numpy(rows.places[filled]), table[torch.from_numpy(groups), torch.from_numpy(slots)] * scale)
+    width = table.shape[1]
+    entry = (rows.group[:, None] * width + np.arange(rows.places.shape[1]))[filled]  # row of the flat [G * W, C] table
+    log_unary_sum.index_add_(0, torch.from_numpy(rows.places[filled]), table.reshape(-1, table.shape[2])[torch.from_numpy(entry)] * scale)
