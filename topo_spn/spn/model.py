@@ -313,6 +313,13 @@ class SPN(nn.Module):
 
         return self._decode(lam.shape[0], column, states), upward.bank[-1]
 
+    @torch.no_grad()
+    def max_log_value(self, lam: Tensor, weights: LogWeights | None = None) -> Tensor:
+        """``log max_{x, y} P(x, y, e)`` ``[B]``: the value of :meth:`mpe` without decoding
+        its assignment (the max-product pass alone); ``weights`` as in :meth:`log_likelihood`."""
+        self.check_evidence(lam)
+        return self._max_upward(lam, self.log_weights() if weights is None else weights).bank[-1]
+
     def mpe(self, lam: Tensor, weights: LogWeights | None = None) -> MPEResult:
         """Thesis MPE: ``argmax_{x, y} P(x, y, e)`` over the unobserved variables ``x`` and the
         sums' hidden variables ``y``, with its log max-product value ``log max_{x, y} P(x, y, e)``.

@@ -11,6 +11,8 @@ import torch
 
 from topo_spn.graph.partition import partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_list
+from topo_spn.models.template import instance_spn
+from topo_spn.models.template.factor import TemplateFactor
 from topo_spn.models.template.instance_spn import InstanceSPN
 from topo_spn.models.template.pattern_memo import PatternMemo
 from topo_spn.spn.model import SPN
@@ -248,3 +250,28 @@ def test_an_inherited_instance_reuses_the_kept_occurrences(setup) -> None:
     expected_query, expected_mpe = InstanceSPN(parts, spns).answer(lam)
     torch.testing.assert_close(query.marginals, expected_query.marginals)
     assert torch.equal(mpe.assignment, expected_mpe.assignment)
+
+
+@pytest.mark.parametrize("floor", [0.0, 2.0], ids=["tables alone", "every value below the floor"])
+def test_tabulated_templates_answer_as_their_spns(setup, monkeypatch: pytest.MonkeyPatch, floor: float) -> None:
+    """Templates of several places answer from their joint tables (values and gradients by
+    slot sums, the MPE from the log max table) as their SPN passes do, on soft evidence of any scale (likelihood rows of
+    1e-60 underflow unscaled products of six slots, even in double precision) and where a
+    value falls below the floor (then the SPN recomputes it; with floor 0, never)."""
+    graph, parts, spns, spn, *_ = setup
+    monkeypatch.setattr(instance_spn, "TABLE_VALUE_FLOOR", floor)
+    tabulated = InstanceSPN(parts, spns, factors={name: TemplateFactor.of(s) for name, s in spns.items()})
+    assert all(g.factor is not None for g in tabulated._groups if g.spn.num_vars > 1)
+    rng = np.random.default_rng(4)
+    lam = torch.from_numpy(rng.random((3, graph.num_places, C)))
+    lam[1] *= 1e-60
+    lam[2, :3] = torch.eye(C)[[0, 2, 1]]
+    for mixing in ("posterior", "prior"):
+        expected, got = spn.query(lam, mixing), tabulated.query(lam, mixing)
+        torch.testing.assert_close(got.log_likelihood, expected.log_likelihood)
+        torch.testing.assert_close(got.marginals, expected.marginals)
+        torch.testing.assert_close(got.log_loo_ratio, expected.log_loo_ratio)
+    torch.testing.assert_close(tabulated.log_likelihood(lam), spn.log_likelihood(lam))
+    expected_mpe, got_mpe = spn.mpe(lam), tabulated.mpe(lam)
+    assert torch.equal(got_mpe.assignment, expected_mpe.assignment)
+    torch.testing.assert_close(got_mpe.log_value, expected_mpe.log_value)

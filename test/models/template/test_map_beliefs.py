@@ -11,7 +11,7 @@ import torch
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
-from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor
+from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor, table_mpe
 from topo_spn.models.template.map_beliefs import BPSettings, MapBP
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
@@ -235,24 +235,46 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
         MapBP(parts, edges, factors(spns), settings=BPSettings(unary_floor=0.4))
 
 
-def test_small_templates_are_tabulated_and_give_the_slot_sums_of_their_spn() -> None:
-    """The default rule tabulates pairs and threes for every batch (swept while the batch is
-    small, contracted slot by slot above), and a larger template (whose joint is small enough)
-    for small batches only; every path's slot sums equal dS/dlam of the SPN (autograd through
-    its upward pass): the tables', the sweep's and the SPN's."""
-    spns = template_spns(["star", "three", "pair", "singleton"])
+def test_tabulated_templates_give_the_slot_sums_of_their_spn() -> None:
+    """Every template whose joint is small enough is tabulated: pairs and threes swept while
+    the batch is small and contracted slot by slot above, a larger template (a star, a pair
+    of threes) swept while small and contracted in two halves above; every path's slot sums equal
+    dS/dlam of the SPN (autograd through its upward pass), as do the SPN passes of an
+    untabulated factor."""
+    spns = template_spns(["pair_of_threes", "star", "three", "pair", "singleton"])
     made = factors(spns)
-    assert [made[name].table is not None for name in ("star", "three", "pair")] == [True, True, True]
-    assert [made[name].table_always for name in ("star", "three", "pair")] == [False, True, True]
+    assert all(made[name].table is not None for name in ("pair_of_threes", "star", "three", "pair"))
     rng = np.random.default_rng(5)
     small = SMALL_BATCH_ENTRIES // made["star"].table.numel()
     swept = SWEPT_ENTRIES // made["three"].table.numel()
-    cases = (("three", 4), ("three", swept + 1), ("pair", 4), ("star", 4), ("star", small + 1))
-    for name, rows in cases:  # small batches swept; then a three's slot contractions, a star's SPN passes
+    six = SMALL_BATCH_ENTRIES // made["pair_of_threes"].table.numel()
+    cases = (("three", 4), ("three", swept + 1), ("pair", 4), ("star", 4), ("star", small + 1), ("pair_of_threes", 3), ("pair_of_threes", six + 1))
+    for name, rows in cases:
         lam = torch.from_numpy(rng.random((rows, spns[name].num_vars, C)))
         with torch.enable_grad():
             leaf = lam.clone().requires_grad_(True)
             (expected,) = torch.autograd.grad(spns[name].log_likelihood(leaf).exp().sum(), leaf)
         torch.testing.assert_close(made[name].slot_sums(lam), expected)
-        torch.testing.assert_close(TemplateFactor.of(spns[name], tabulate=name == "star").slot_sums(lam), expected)
+        torch.testing.assert_close(TemplateFactor.of(spns[name], tabulate=False).slot_sums(lam), expected)
     assert factors(spns, tabulate=False)["star"].table is None
+
+
+def test_the_mpe_read_from_the_log_max_table_is_the_spns() -> None:
+    """``max_{x, y} P(x, y) prod lam(x) = max_x max_y P(x, y) prod lam(x)``: on discrete,
+    soft and mixed evidence the table's MPE value and assignment equal the SPN's
+    max-product pass and decoding, for every tabulated template size."""
+    spns = template_spns(["pair_of_threes", "star", "three", "pair", "singleton"])
+    generator = torch.Generator().manual_seed(3)
+    for name, spn in spns.items():
+        if spn.num_vars == 1:
+            continue
+        factor = TemplateFactor.of(spn)
+        codes = torch.randint(0, C + 1, (200, spn.num_vars), generator=generator)
+        discrete = torch.cat([torch.eye(C), torch.ones(1, C)]).double()[codes]
+        soft = torch.rand(200, spn.num_vars, C, generator=generator, dtype=torch.float64)
+        mixed = torch.where(torch.rand(200, spn.num_vars, 1, generator=generator) < 0.5, discrete, soft)
+        for lam in (discrete, soft, mixed):
+            expected = spn.mpe(lam)
+            log_value, assignment = table_mpe(factor.log_max_table, lam)
+            assert torch.equal(assignment, expected.assignment), name
+            torch.testing.assert_close(log_value, expected.log_value)

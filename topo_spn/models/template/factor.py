@@ -14,15 +14,20 @@ classes 0.37 / 19 ms against 1.7 / 55 ms; but four places with 5 classes 49 ms a
 24 ms and five with 4 classes 119 ms against 59 ms at 20,000 rows (docs/design.md,
 "Map-wide beliefs").
 
-A larger template whose table is small enough is tabulated too, but its table serves only
-small batches: a growing map's warm BP updates few occurrences at a time, and there an SPN
-pass costs its fixed overhead whatever the rows. For those the slot sums are one contraction
-down the slots and one back up (reverse mode, every slot in one sweep). Measured for six
-slots and 4 classes (one thread, the default model's template): 0.34 / 0.64 / 1.11 / 2.04 /
-3.84 ms at 16 / 64 / 128 / 256 / 512 rows against 1.20 / 1.46 / 1.73 / 2.22 / 3.34 ms as
-SPN passes. Hence the ``SMALL_BATCH_ENTRIES`` bound on rows x table entries (256 rows there).
+A larger template whose joint is small enough is tabulated too, and contracted as two
+halves: the outer product of the first half's slots times the table (one matrix product,
+[B, C^h] x [C^h, C^(|T|-h)]) leaves each row a table over the second half, whose slot sums
+are a small per-row sweep, and likewise the other way round. The matrix products have a
+long inner dimension, so they run at BLAS speed, where the sweep below starts with a
+product whose inner dimension is C and writes [B, C^(|T|-1)]. Measured for the default
+model's six-place template (4 classes, one thread): 0.22 / 0.59 / 1.8 / 8.6 / 20 ms at
+100 / 500 / 2,000 / 8,000 / 20,000 rows against 1.3 / 2.7 / 10 / 40 / 96 ms as SPN passes
+and 0.51 / 1.9 / 5.9 ms at 100 / 256 / 1,000 rows swept. On a handful of rows the sweep's
+fewer operations win (0.11 against 0.14 ms at 2 rows; even at 8): hence
+``SMALL_BATCH_ENTRIES`` (docs/design.md, "Map-wide beliefs").
 
-The same sweep also beats the per-slot contractions of a pair's or a three's table while a
+The sweep (one contraction down the slots and one back up, reverse mode, every slot in one
+sweep) also beats the per-slot contractions of a pair's or a three's table while a
 batch is small: ``torch.einsum`` costs its setup per call. Measured (4 classes, one thread):
 a three at 5 / 500 / 4,000 / 10,000 rows 0.12 / 0.22 / 1.01 / 2.34 ms swept against 0.30 /
 0.41 / 0.98 / 2.09 ms as einsums; a pair 0.02 / 0.04 / 0.27 / 0.62 ms against 0.07 / 0.16 /
@@ -33,6 +38,7 @@ from __future__ import annotations
 
 import itertools
 import string
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -40,82 +46,151 @@ from torch import Tensor
 
 from topo_spn.spn.model import SPN, LogWeights
 
-TABLE_SLOTS = 3  # templates of at most this many places always use their table ...
-TABLE_ENTRIES = 2**15  # ... which any template gets when its joint has at most this many states (memory)
-SMALL_BATCH_ENTRIES = 2**20  # a larger template's table serves batches of at most this many rows x entries
-SWEPT_ENTRIES = 2**18  # a small template's table is swept (not contracted slot by slot) up to this many rows x entries
+TABLE_ENTRIES = 2**15  # a template is tabulated when its joint has at most this many states (memory)
+TABLE_SLOTS = 3  # a table of at most this many slots is swept, then contracted slot by slot ...
+SWEPT_ENTRIES = 2**18  # ... past this many rows x entries
+SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond
+MPE_TABLE_ENTRIES = 2**18  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
 @dataclass(frozen=True)
 class TemplateFactor:
     """One template's SPN and weights, its slot marginals ``log q_{T,s}`` [|T|, C] and, where
-    it is small enough, its joint table [C] * |T| (``None``: slot sums come from SPN passes),
-    used for every batch when ``table_always``, else for small batches only."""
+    it is small enough, its joint table [C] * |T| (``None``: slot sums come from SPN passes)
+    and its log max table [C] * |T|: ``log max_y P(x, y)`` of every assignment x, the
+    thesis MPE's value on complete evidence (see :func:`table_mpe`)."""
 
     spn: SPN
     weights: LogWeights
     log_slot_marginals: Tensor
     table: Tensor | None
-    table_always: bool = True
+    log_max_table: Tensor | None = None
 
     @classmethod
     def of(cls, spn: SPN, weights: LogWeights | None = None, tabulate: bool | None = None) -> TemplateFactor:
-        """The factor of ``spn`` (frozen ``weights`` by default), its table used for every
-        batch if ``tabulate``, never if False; default: for at most ``TABLE_SLOTS`` places, and
-        for small batches of larger templates, within ``TABLE_ENTRIES`` joint states."""
+        """The factor of ``spn`` (frozen ``weights`` by default), tabulated if ``tabulate``,
+        never if False; default: within ``TABLE_ENTRIES`` joint states."""
         weights = spn.frozen_log_weights() if weights is None else weights
         size, c = spn.num_vars, spn.num_states
-        always = size <= TABLE_SLOTS if tabulate is None else tabulate
-        table = None
+        table, log_max_table = None, None
         if c**size <= TABLE_ENTRIES if tabulate is None else tabulate:
             states = torch.tensor(list(itertools.product(range(c), repeat=size)))
             one_hot = torch.nn.functional.one_hot(states, c).to(spn.dtype)
             with torch.no_grad():
                 table = spn.log_likelihood(one_hot, weights).exp().reshape((c,) * size)
+            log_max_table = spn.max_log_value(one_hot, weights).reshape((c,) * size)
         ones = torch.ones(1, size, c, dtype=spn.dtype)
         _, grad = spn.log_likelihood_and_grad(ones, weights)
         q = grad[0] / grad[0].sum(dim=1, keepdim=True)
-        return cls(spn, weights, q.clamp_min(1e-30).log(), table, always)
+        return cls(spn, weights, q.clamp_min(1e-30).log(), table, log_max_table)
 
     def slot_sums(self, lam: Tensor) -> Tensor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
         joint over every assignment with slot s in state c, each weighted by the product of
         the other slots' ``lam`` (S_T is multilinear, so ``lam_s`` itself does not enter)."""
-        if self.table is not None and lam.shape[1] >= 2:
-            bound = SWEPT_ENTRIES if self.table_always else SMALL_BATCH_ENTRIES
-            if lam.shape[0] * self.table.numel() <= bound:
-                return _swept_slot_sums(self.table, lam)
-        if self.table is None or not self.table_always:
+        if self.table is None or lam.shape[1] == 1:
             log_value, grad = self.spn.log_likelihood_and_grad(lam, self.weights)  # grad of log S_T
             return grad * log_value.exp()[:, None, None]
-        size = lam.shape[1]
-        letters = string.ascii_letters[:size]
-        operands = [lam[:, t] for t in range(size)]
-        sums = []
-        for s in range(size):
-            others = [t for t in range(size) if t != s]
-            spec = f"{letters}," + ",".join(f"z{letters[t]}" for t in others) + f"->z{letters[s]}"
-            sums.append(torch.einsum(spec, self.table, *(operands[t] for t in others)))
-        return torch.stack(sums, dim=1)
+        return table_slot_sums(self.table, lam)
+
+
+def table_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+    """Slot sums [B, |T|, C] (see :meth:`TemplateFactor.slot_sums`) of a joint ``table``
+    [C] * |T| (|T| >= 2) under ``lam`` [B, |T|, C], by the cheapest contraction for the
+    table's slots and the batch (see the module docstring)."""
+    size = lam.shape[1]
+    entries = lam.shape[0] * table.numel()
+    if size > TABLE_SLOTS:
+        return _swept_slot_sums(table, lam) if entries <= SMALL_BATCH_ENTRIES else _split_slot_sums(table, lam)
+    if entries <= SWEPT_ENTRIES:
+        return _swept_slot_sums(table, lam)
+    letters = string.ascii_letters[:size]
+    operands = [lam[:, t] for t in range(size)]
+    sums = []
+    for s in range(size):
+        others = [t for t in range(size) if t != s]
+        spec = f"{letters}," + ",".join(f"z{letters[t]}" for t in others) + f"->z{letters[s]}"
+        sums.append(torch.einsum(spec, table, *(operands[t] for t in others)))
+    return torch.stack(sums, dim=1)
+
+
+def table_mpe(log_max_table: Tensor, lam: Tensor) -> tuple[Tensor, Tensor]:
+    """The thesis MPE of evidence ``lam`` [B, |T|, C] from a template's log max table
+    [C] * |T|: its log value [B] and assignment [B, |T|]. The likelihoods depend on the
+    places' states x alone, not on the sums' hidden variables y, so
+    ``max_{x, y} P(x, y) prod_v lam_v(x_v) = max_x (max_y P(x, y)) prod_v lam_v(x_v)``: a
+    maximum over the table plus each row's log-likelihoods, where the SPN's max-product pass
+    and decoding cost their many operations whatever the batch (six slots, 4 classes, one
+    thread: 0.19 against 2.0 ms on 2 rows; the SPN is cheaper from about 100 rows, hence
+    ``MPE_TABLE_ENTRIES``). Ties go to the lowest assignment, first slot most significant."""
+    batch, size, c = lam.shape
+    log_lam = lam.log()
+    total = log_lam[:, 0]
+    for j in range(1, size):
+        total = (total[:, :, None] + log_lam[:, j, None, :]).reshape(batch, -1)
+    log_value, best = (total + log_max_table.reshape(1, -1)).max(dim=1)
+    powers = c ** torch.arange(size - 1, -1, -1, device=lam.device)
+    return log_value, (best[:, None] // powers) % c
+
+
+def _split_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+    """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C]
+    (|T| >= 2), contracted as two halves: the outer product of one half's ``lam`` times the
+    table, as a matrix between the halves, is each row's table over the other half, which
+    that half's slots then sweep (:func:`_row_swept_slot_sums`)."""
+    batch, size, c = lam.shape
+    half = size // 2
+    between = table.reshape(c**half, c ** (size - half))
+    first, second = lam[:, :half], lam[:, half:]
+    return torch.cat(
+        [_row_swept_slot_sums(_outer(second) @ between.T, first), _row_swept_slot_sums(_outer(first) @ between, second)], dim=1
+    )
+
+
+def _outer(lam: Tensor) -> Tensor:
+    """[B, C^k] the outer product of each row's ``lam`` [B, k, C], first slot slowest."""
+    batch, k, _ = lam.shape
+    product = lam[:, 0]
+    for j in range(1, k):
+        product = (product[:, :, None] * lam[:, j, None, :]).reshape(batch, -1)
+    return product
+
+
+def _row_swept_slot_sums(tables: Tensor, lam: Tensor) -> Tensor:
+    """Slot sums [B, k, C] of a table per row, ``tables`` [B, C^k], under ``lam`` [B, k, C]:
+    the sweep of :func:`_swept_slot_sums` with each row's own table."""
+    batch, k, c = lam.shape
+    if k == 1:
+        return tables[:, None, :]
+    rows = tables.view(batch, c ** (k - 1), c)
+    return _sweep(lam, torch.bmm(rows, lam[:, k - 1, :, None])[..., 0], lambda adjoint: torch.bmm(adjoint[:, None, :], rows)[:, 0])
 
 
 def _swept_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
-    """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C]: the
-    table contracted with the slots from the last one down (``suffix[j]`` [B, C^j]: slots j ..
-    |T|-1 summed out), then an adjoint carried up from the first slot, so that slot j's sum
+    """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C]
+    (:func:`_sweep`, the table shared by every row)."""
+    batch, size, c = lam.shape
+    flat = table.reshape(c ** (size - 1), c)
+    return _sweep(lam, lam[:, size - 1] @ flat.T, lambda adjoint: adjoint @ flat)
+
+
+def _sweep(lam: Tensor, last_summed: Tensor, closed: Callable[[Tensor], Tensor]) -> Tensor:
+    """Slot sums [B, k, C] of a table under ``lam`` [B, k, C] (k >= 2), given the table with
+    its last slot summed out, ``last_summed`` [B, C^(k-1)], and ``closed``, the table
+    contracted with an adjoint [B, C^(k-1)] over its first k - 1 slots. The table is
+    contracted with the slots from the last one down (``suffix[j]`` [B, C^j]: slots j ..
+    k-1 summed out), then an adjoint carried up from the first slot, so that slot j's sum
     is its prefix's adjoint against ``suffix[j + 1]``. Every step is a batched matrix-vector
     product over rows laid out contiguously: summing a short last axis of a strided view
     instead took twice as long for six slots."""
-    batch, size, c = lam.shape
-    flat = table.reshape(c ** (size - 1), c)
-    suffix: list[Tensor | None] = [None] * (size + 1)
-    suffix[size - 1] = lam[:, size - 1] @ flat.T
-    for j in range(size - 2, 0, -1):
+    batch, k, c = lam.shape
+    suffix: list[Tensor] = [last_summed] * k  # suffix[j] for j >= 1; [k - 1] is given
+    for j in range(k - 2, 0, -1):
         suffix[j] = torch.bmm(suffix[j + 1].view(batch, c**j, c), lam[:, j, :, None])[..., 0]
     sums = [suffix[1]]
     adjoint = lam[:, 0]
-    for j in range(1, size - 1):
+    for j in range(1, k - 1):
         sums.append(torch.bmm(adjoint[:, None, :], suffix[j + 1].view(batch, c**j, c))[:, 0])
         adjoint = (adjoint[:, :, None] * lam[:, j, None, :]).reshape(batch, c ** (j + 1))
-    sums.append(adjoint @ flat)
+    sums.append(closed(adjoint))
     return torch.stack(sums, dim=1)

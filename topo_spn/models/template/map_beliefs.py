@@ -266,6 +266,7 @@ class MapBP:
         bp._state = bp._inherited_state(previous, kept, new_of_old, update.recomputed)
         return bp
 
+    @torch.inference_mode()  # its state is written in place: always in inference mode (see TemplateModel.infer)
     def beliefs(self, lam: Tensor, warm: bool = False, should_stop: StopCheck | None = None) -> MapBeliefs:
         """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of
         ones are unknown, others likelihoods).

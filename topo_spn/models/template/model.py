@@ -298,7 +298,7 @@ class TemplateModel:
             regions = grown_components(previous.regions, arrays.num_places, change.added)
         else:
             regions = graph.components()
-        instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos)
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos, factors=self._factors)
         if update is not None:
             instance.inherit(previous.instance, update.kept, change.new_of_old)
         if update is None:
@@ -348,6 +348,7 @@ class TemplateModel:
         return _novelty_measure(self.instance(topo_map, partitions, seed), lam, None)[0]
 
     # ------------------------------------------------------------------ inference
+    @torch.inference_mode()  # no autograd bookkeeping: about 10 % of a small map's update (docs/design.md)
     def infer(
         self,
         topo_map: TopoMap,
