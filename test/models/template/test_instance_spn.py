@@ -230,8 +230,9 @@ def test_warm_answers_with_pattern_memos_equal_cold_answers(setup) -> None:
     assert remembered, "the discrete patterns were remembered"
     for memo in remembered:
         assert bool((memo.keys >= 0).all()) and memo.keys.unique().numel() == memo.keys.numel()
-        soft = torch.full((1, memo.answers.jacobian.shape[1], C), 0.5, dtype=torch.float64)
-        assert int(memo.codes(soft)[0]) == -1
+        size = memo.answers.jacobian.shape[1]
+        assert int(memo.keys_of(torch.full((1, size), C + 1))[0]) == -1  # a slot with soft evidence
+        assert int(memo.keys_of(torch.full((1, size), C))[0]) == sum(C * (C + 1) ** s for s in range(size))
 
 
 def test_an_inherited_instance_reuses_the_kept_occurrences(setup) -> None:

@@ -453,7 +453,7 @@ def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bo
     memo = g.memo if query and mpe and g.categorical is None else None
     if memo is None:
         return _pattern_answers(g, pat.evidence, query, mpe).take(pat.inverse)
-    keys = memo.codes(pat.evidence)
+    keys = memo.keys_of(pat.codes)
     found, position = memo.lookup(keys)
     if bool(found.all()):
         return memo.answers.take(position).take(pat.inverse)
@@ -480,11 +480,13 @@ def _pattern_answers(g: _Group, evidence: Tensor, query: bool, mpe: bool) -> Tem
 
 @dataclass(frozen=True)
 class _Patterns:
-    """Distinct evidence patterns of a template's occurrences: ``evidence`` [U, |T|, C] and,
-    for every (batch row, occurrence), the index of its pattern, ``inverse`` [B, n]."""
+    """Distinct evidence patterns of a template's occurrences: ``evidence`` [U, |T|, C],
+    for every (batch row, occurrence) the index of its pattern, ``inverse`` [B, n], and each
+    pattern's slot ``codes`` [U, |T|] (:func:`_place_codes`), which key the pattern memo."""
 
     evidence: Tensor
     inverse: Tensor
+    codes: Tensor
 
 
 def _place_codes(padded: Tensor) -> Tensor:
@@ -520,4 +522,4 @@ def _dedupe(padded: Tensor, codes: Tensor, index: Tensor) -> _Patterns:
     representative.scatter_(0, inverse, torch.arange(inverse.numel(), device=codes.device))
     rep_batch, rep_occ = representative // n, representative % n
     evidence = padded[rep_batch[:, None], index[rep_occ]]  # [U, |T|, C]
-    return _Patterns(evidence, inverse.view(batch, n))
+    return _Patterns(evidence, inverse.view(batch, n), slots[representative])

@@ -161,14 +161,16 @@ class _Factors:
         scale = 1 + (settings.clamped_strength - 1) * clamped_share + (settings.soft_strength - 1) * soft_share
         return self.alpha[None] * scale.to(self.alpha.dtype)[..., None, None]
 
-    def messages(self, log_cavity: Tensor) -> Tensor:
+    def messages(self, log_cavity: Tensor, rows: Tensor | None = None) -> Tensor:
         """Normalised log factor-to-place messages [B, n, |T|, C] from log cavity messages of
-        the same shape (PAD slots are marginalised, whatever their cavity)."""
+        the same shape, of all occurrences or of those at ``rows`` (PAD slots are
+        marginalised, whatever their cavity)."""
         batch, n, size, c = log_cavity.shape
+        filled = self.filled if rows is None else self.filled.index_select(0, rows)
         log_q = self.factor.log_slot_marginals
         log_lam = log_cavity - log_q
         log_lam = log_lam - log_lam.amax(dim=3, keepdim=True)
-        lam = torch.where(self.filled[None, :, :, None], log_lam.exp(), torch.ones((), dtype=log_lam.dtype))
+        lam = torch.where(filled[None, :, :, None], log_lam.exp(), torch.ones((), dtype=log_lam.dtype))
         sums = self.factor.slot_sums(lam.reshape(batch * n, size, c))
         log_mu = sums.reshape(batch, n, size, c).clamp_min(1e-30).log() - log_q
         log_mu = log_mu - torch.logsumexp(log_mu, dim=3, keepdim=True)
@@ -348,10 +350,10 @@ class MapBP:
                 rows = active[i]  # indices, not masks: a mask over every occurrence costs a pass per use
                 if rows.numel() == 0:
                     continue
-                part = f.subset(rows)
+                index = f.index.index_select(0, rows)
                 exponent = state.exponent[i].index_select(1, rows)[..., None, None]
                 old = log_mu[i].index_select(1, rows)
-                new = part.messages(total[:, part.index] + log_lam[:, part.index] - exponent * old)
+                new = f.messages(total[:, index] + log_lam[:, index] - exponent * old, rows)
                 if damping:
                     new = damping * old + (1 - damping) * new
                     new = new - torch.logsumexp(new, dim=3, keepdim=True)
@@ -359,8 +361,8 @@ class MapBP:
                 changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
                 log_mu[i].index_copy_(1, rows, new)
                 state.known[i][rows] = True
-                add_at(change, 1, part.index.flatten(), (exponent * step).flatten(1, 2))
-                moved[part.index[changed].flatten()] = True
+                add_at(change, 1, index.flatten(), (exponent * step).flatten(1, 2))
+                moved[index[changed].flatten()] = True
             if not in_turn:
                 total += change
             iterations += 1

@@ -53,19 +53,15 @@ class PatternMemo:
     # answers on its C one-hot patterns, which every instance SPN of the model needs
     one_place: tuple[Tensor, Tensor] | None = None
 
-    def codes(self, evidence: Tensor) -> Tensor:
-        """[U] the key of each pattern [U, |T|, C]; -1 where a slot holds soft evidence."""
-        c = self.num_states
-        size = evidence.shape[1]
+    def keys_of(self, slot_codes: Tensor) -> Tensor:
+        """[U] the key of each pattern, given its slots' place codes [U, |T|] (a category, C
+        for unknown, above C for soft evidence: see ``instance_spn._place_codes``); -1 where a
+        slot holds soft evidence."""
+        c, size = self.num_states, slot_codes.shape[1]
         if size * math.log2(c + 1) >= 62:
-            return torch.full(evidence.shape[:1], -1, dtype=torch.long)
-        binary = ((evidence == 0) | (evidence == 1)).all(dim=2)
-        count = evidence.sum(dim=2)
-        one_hot = binary & (count == 1)
-        unknown = (evidence == 1).all(dim=2)
-        slot = torch.where(unknown, c, evidence.argmax(dim=2))
+            return torch.full(slot_codes.shape[:1], -1, dtype=torch.long)
         powers = (c + 1) ** torch.arange(size, dtype=torch.long)
-        return torch.where((one_hot | unknown).all(dim=1), slot @ powers, -1)
+        return torch.where((slot_codes <= c).all(dim=1), slot_codes @ powers, -1)
 
     def lookup(self, codes: Tensor) -> tuple[Tensor, Tensor]:
         """(found [U] bool, position [U]) of ``codes`` among the remembered keys."""
