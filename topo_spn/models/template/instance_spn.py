@@ -94,8 +94,9 @@ class _Group:
         if self.max_product is not None:
             log_value, state = (evidence[:, 0].log() + self.max_product).max(dim=1)
             return log_value, state[:, None]
-        if self.factor is not None and evidence.shape[0] * self.factor.log_max_table.numel() <= MPE_TABLE_ENTRIES:
-            return table_mpe(self.factor.log_max_table, evidence)
+        maxima = self.factor.log_max_table if self.factor is not None else None
+        if maxima is not None and evidence.shape[0] * maxima.numel() <= MPE_TABLE_ENTRIES:
+            return table_mpe(maxima, evidence)
         result = self.spn.mpe(evidence, self.weights)
         return result.log_value, result.assignment
 
