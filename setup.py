@@ -18,7 +18,7 @@ setup(
         (f"share/{PACKAGE}/config/training", glob("config/training/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "ros/fastdds_discovery.xml"]},
     python_requires=">=3.11",
     install_requires=["setuptools"],
     zip_safe=True,

@@ -27,6 +27,7 @@ from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.template.config import TemplateConfig
 from topo_spn.models.template.model import TemplateModel
+from topo_spn.ros.discovery import use_discovery_profile
 from topo_spn.ros.qos import LATCHED
 
 
@@ -38,9 +39,11 @@ def train_model(maps: list[TopoMap]) -> Path:
 
 
 def _private_domain() -> None:
-    """The benches' own DDS domain, on this host only (the node inherits it)."""
+    """The benches' own DDS domain, on this host only, and topo_spn's discovery profile
+    (the node inherits both; ``TOPO_SPN_DDS_PROFILE=off`` measures Fast DDS's defaults)."""
     os.environ.setdefault("ROS_DOMAIN_ID", "91")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_discovery_profile()
 
 
 def start_node(model_path: Path, partitions: int, namespace: str = "") -> subprocess.Popen:

@@ -136,7 +136,7 @@ def main() -> int:
             imports = [float(subprocess.run([sys.executable, "-c", "import time; t = time.perf_counter(); import torch; print(time.perf_counter() - t)"],
                                             capture_output=True, text=True, check=True).stdout) for _ in range(3)]
             print(f"  restart (SIGKILL, new process) to first answer from the latched map: median {statistics.median(times):.2f} s "
-                  f"(max {max(times):.2f} s); importing torch alone takes {statistics.median(imports):.2f} s")
+                  f"(each: {', '.join(f'{t:.2f}' for t in times)}); importing torch alone takes {statistics.median(imports):.2f} s")
             start, loading, infer = startup_parts(model_path, big)
             rest = statistics.median(times) - start - loading - infer
             print(f"  of which: interpreter start and the node's imports {start:.2f} s, model load {loading:.2f} s, "

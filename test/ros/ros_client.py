@@ -14,6 +14,7 @@ from rclpy.node import Node
 from topo_spn_msgs.msg import TopologicalMap
 
 from topo_spn.data.grid import OccupancyGrid
+from topo_spn.ros.discovery import use_discovery_profile
 from topo_spn.ros.qos import LATCHED, STREAM
 
 RESEND_S = 2.0  # how long a service request waits for its answer before it is sent again
@@ -23,6 +24,7 @@ class Client:
     """A node in the test process; ``rclpy`` is initialised for its lifetime."""
 
     def __init__(self, name: str = "test_client") -> None:
+        use_discovery_profile()  # as every topo_spn process does: late joiners find it at once
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
         self.node: Node = rclpy.create_node(name, context=self.context)

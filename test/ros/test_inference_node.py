@@ -124,8 +124,9 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
             first = topo_map_to_msg(big)
             first.revision = 1
             _publish_until_answered(client, publisher, first, answers)
-            # 50 maps within one second, a robot's map growing by 1-3 places each time: every
-            # one changes the structure (a republished map would be answered from its cache)
+            # 50 maps within 0.1 s, a robot's map growing by 1-3 places each time: every one
+            # changes the structure (a republished map would be answered from its cache), and
+            # they come faster than the node answers any update
             growing = list(growing_revisions(big, np.random.default_rng(0), first=len(big) - 120))[-50:]
             burst = []
             for revision, topo_map in enumerate(growing, start=2):
@@ -136,7 +137,7 @@ def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
             for msg in burst:
                 publisher.publish(msg)
                 client.executor.spin_once(timeout_sec=0.0)
-                time.sleep(max(0.0, start + 0.02 * (msg.revision - 1) - time.monotonic()))
+                time.sleep(max(0.0, start + 0.002 * (msg.revision - 1) - time.monotonic()))
             client.spin_until(lambda: any(a.map_revision == 51 for a in answers), 60, "beliefs of the newest map")
             client.spin_until(lambda: latest_stat(diagnostics, "maps_coalesced") > 0, 10, "diagnostics")
             time.sleep(1.0)

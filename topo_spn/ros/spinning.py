@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.validate_namespace import validate_namespace
 
+from topo_spn.ros.discovery import use_discovery_profile
 from topo_spn.ros.parameters import ParameterValueError
 
 
@@ -31,6 +32,7 @@ def spin_nodes(program: str, factories: Sequence[Callable[[], Node]], args: list
     runs on the inference node's own worker thread), and a multi-threaded executor's
     threads only compete for the GIL — measured across processes at 153 places, the
     SemanticMap latency median fell from 46 to 32 ms and its p90 from 183 to 35 ms."""
+    use_discovery_profile()
     rclpy.init(args=sys.argv if args is None else args)
     nodes: list[Node] = []
     try:
@@ -59,6 +61,7 @@ def spin_nodes(program: str, factories: Sequence[Callable[[], Node]], args: list
 @contextmanager
 def tool_node(name: str) -> Iterator[Node]:
     """A plain node for a command-line tool, with rclpy initialised around it."""
+    use_discovery_profile()
     rclpy.init()
     node = rclpy.create_node(name)
     try:
