@@ -7,12 +7,12 @@ upward and backward pass. For a small template the same numbers come from its jo
 (``C ** |T|`` entries, tabulated once from the SPN, so exactly the same distribution):
 a pair's slot sums are two matrix products and a three-place path's three contractions,
 a handful of operations instead of an SPN pass's dozens. A contraction per slot costs the
-whole table per row, so only templates of at most three places are tabulated. Measured
+whole table per row, so it serves templates of at most three places only. Measured
 (random template SPNs, ``max(5, C)`` sums, one thread, 500 / 20,000 rows): a pair with
 5 classes 0.12 / 0.87 ms as a table against 0.78 / 4.3 ms as SPN passes, a three with 10
 classes 0.37 / 19 ms against 1.7 / 55 ms; but four places with 5 classes 49 ms against
-24 ms and five with 4 classes 119 ms against 59 ms at 20,000 rows (docs/design.md,
-"Map-wide beliefs").
+24 ms and five with 4 classes 119 ms against 59 ms at 20,000 rows, so larger templates
+are contracted otherwise (docs/design.md, "Map-wide beliefs").
 
 A larger template whose joint is small enough is tabulated too, and contracted as two
 halves: the outer product of the first half's slots times the table (one matrix product,
