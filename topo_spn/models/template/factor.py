@@ -114,6 +114,17 @@ def table_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     return torch.stack(sums, dim=1)
 
 
+def table_value(table: Tensor, lam: Tensor) -> Tensor:
+    """``S_T`` [B] of a joint ``table`` [C] * |T| (|T| >= 2) under ``lam`` [B, |T|, C]: the
+    outer product of the first half's ``lam`` times the table, as a matrix between the
+    halves, against the second half's outer product. What a value alone needs: about half of
+    the slot sums' work (:func:`table_slot_sums`)."""
+    batch, size, c = lam.shape
+    half = size // 2
+    between = table.reshape(c**half, c ** (size - half))
+    return ((_outer(lam[:, :half]) @ between) * _outer(lam[:, half:])).sum(dim=1)
+
+
 def table_mpe(log_max_table: Tensor, lam: Tensor) -> tuple[Tensor, Tensor]:
     """The thesis MPE of evidence ``lam`` [B, |T|, C] from a template's log max table
     [C] * |T|: its log value [B] and assignment [B, |T|]. The likelihoods depend on the

@@ -42,7 +42,7 @@ from torch import Tensor
 from topo_spn.graph.partition import PartitionSet
 from topo_spn.graph.partition_update import numbering_kept
 from topo_spn.graph.row_tests import any_marked, any_per_row
-from topo_spn.models.template.factor import MPE_TABLE_ENTRIES, TemplateFactor, table_mpe, table_slot_sums
+from topo_spn.models.template.factor import MPE_TABLE_ENTRIES, TemplateFactor, table_mpe, table_slot_sums, table_value
 from topo_spn.models.template.pattern_memo import PatternMemo, TemplateAnswers
 from topo_spn.spn.model import SPN, LogWeights
 from topo_spn.spn.scatter import add_at
@@ -425,10 +425,13 @@ def _tabulated_values(g: _Group, evidence: Tensor, jacobian: bool) -> tuple[Tens
     single precision may have rounded away) goes through the SPN instead."""
     scale = evidence.amax(dim=2, keepdim=True)  # > 0: no evidence row is all zero
     scaled = evidence / scale
-    sums = table_slot_sums(g.factor.table, scaled)
-    value = (scaled[:, 0] * sums[:, 0]).sum(dim=1)
+    if jacobian:
+        sums = table_slot_sums(g.factor.table, scaled)
+        value = (scaled[:, 0] * sums[:, 0]).sum(dim=1)
+        grad = sums / (value[:, None, None] * scale)
+    else:  # the value alone: half the contraction
+        value, grad = table_value(g.factor.table, scaled), None
     log_value = value.log() + scale.log().sum(dim=(1, 2))
-    grad = sums / (value[:, None, None] * scale) if jacobian else None
     low = value < TABLE_VALUE_FLOOR
     if bool(low.any()):
         rows = torch.nonzero(low)[:, 0]
