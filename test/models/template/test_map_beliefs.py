@@ -32,7 +32,8 @@ def factors(spns: dict[str, SPN], tabulate: bool | None = None) -> dict[str, Tem
 
 def occurrences(name: str, rows: list[tuple[int, list[int]]]) -> Occurrences:
     template = template_by_name(name)
-    return Occurrences(template, np.array([k for k, _ in rows]), np.array([p for _, p in rows]).reshape(len(rows), template.size))
+    partition = np.array([k for k, _ in rows], dtype=np.int64)
+    return Occurrences(template, partition, np.array([p for _, p in rows], dtype=np.int64).reshape(len(rows), template.size))
 
 
 def tree_partitions() -> tuple[PartitionSet, np.ndarray]:
@@ -278,3 +279,28 @@ def test_the_mpe_read_from_the_log_max_table_is_the_spns() -> None:
             log_value, assignment = table_mpe(factor.log_max_table, lam)
             assert torch.equal(assignment, expected.assignment), name
             torch.testing.assert_close(log_value, expected.log_value)
+
+
+def test_a_template_whose_occurrences_all_dissolve_leaves_no_messages_behind() -> None:
+    """A revision in which a template has no occurrence left (the pair (3, 4) became two
+    singletons): the inherited totals lose that pair's messages, so they still add up to
+    the unaries plus the kept factors' messages, and warm beliefs equal a cold start's."""
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
+    before = PartitionSet(5, 1, (occurrences("three", [(0, [0, 1, 2])]), occurrences("pair", [(0, [3, 4])]), occurrences("singleton", [])))
+    after = PartitionSet(
+        5, 1, (occurrences("three", [(0, [0, 1, 2])]), occurrences("pair", []), occurrences("singleton", [(0, [3]), (0, [4])]))
+    )
+    made = factors(template_spns(["three", "pair", "singleton"]))
+    settings = BPSettings(tolerance=1e-10, iterations=100)
+    lam = torch.from_numpy(np.random.default_rng(2).random((1, 5, C)) + 0.05)
+    previous = MapBP(before, edges, made, settings)
+    previous.beliefs(lam, warm=True)
+    kept = (np.array([0]), np.zeros(0, dtype=np.int64), np.array([-1, -1]))
+    bp = MapBP.successor(previous, after, edges, kept, np.arange(5))
+    state = bp._state
+    expected = torch.cat([bp.log_unary, torch.zeros(1, C, dtype=bp.log_unary.dtype)])[None].clone()
+    for f, mu, exponent in zip(bp._factors, state.log_mu, state.exponent):
+        expected.index_add_(1, f.index.flatten(), (exponent[..., None, None] * mu).flatten(1, 2))
+    torch.testing.assert_close(state.total[:, :-1], expected[:, :-1])
+    cold = MapBP(after, edges, made, settings).beliefs(lam)
+    torch.testing.assert_close(bp.beliefs(lam, warm=True).marginals, cold.marginals, atol=1e-8, rtol=0)
