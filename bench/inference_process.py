@@ -46,12 +46,13 @@ def _private_domain() -> None:
     use_discovery_profile()
 
 
-def start_node(model_path: Path, partitions: int, namespace: str = "") -> subprocess.Popen:
-    """The node, under ``namespace`` (e.g. ``/robot1``) if given: one of several robots."""
+def start_node(model_path: Path, partitions: int, namespace: str = "", respawn: bool = False) -> subprocess.Popen:
+    """The node, under ``namespace`` (e.g. ``/robot1``) if given: one of several robots;
+    with ``respawn``, as a child of a parent that forks it again when it dies."""
     _private_domain()
     remap = ["-r", f"__ns:={namespace}"] if namespace else []
     return subprocess.Popen(
-        [sys.executable, "-m", "topo_spn.ros.inference_node", "--ros-args",
+        [sys.executable, "-m", "topo_spn.ros.inference_node", *(["--respawn"] if respawn else []), "--ros-args",
          "-p", f"model_path:={model_path}", "-p", f"partitions:={partitions}", "-p", "publish_markers:=false", *remap],
         start_new_session=True,
     )

@@ -9,6 +9,13 @@ concerns the newest map it saw), latency publish -> SemanticMap for the answered
 killed (SIGKILL) and restarted while the map stays latched: time from the new process's
 start to its first SemanticMap, median over ``--restarts``, beside the time this Python
 takes to import torch alone (the floor of any restart) and what the rest is spent on.
+Last, ``spn_inference --respawn``: its node process killed ``--restarts`` times, each
+time the seconds from the kill to the respawned node's first answer.
+
+The bench keeps DDS discovery on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
+unless the environment says otherwise; a restarted participant found its latched data
+about 3 s later under LOCALHOST than under ROS 2's default SUBNET range, so run it with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` too (docs/design.md, "Restarts").
 
     .venv/bin/python bench/ros_load.py [--seconds 20] [--restarts 5]
 """
@@ -33,6 +40,7 @@ from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import TopoMap, disjoint_union
 from topo_spn.ros.conversions import topo_map_to_msg
+from topo_spn.ros.respawn import QUICK_DEATH_S, child_processes
 
 RATE_HZ = 10.0
 
@@ -92,6 +100,40 @@ def restart_times(client, model_path: Path, latched: TopoMap, restarts: int) -> 
     return times
 
 
+def respawn_times(client, model_path: Path, latched: TopoMap, restarts: int) -> list[float]:
+    """``spn_inference --respawn``: its node process killed (SIGKILL) ``restarts`` times;
+    each time, the seconds from the kill to the first answer of the respawned node to the
+    latched map (the node's parent has done the imports already). Each node runs past
+    ``QUICK_DEATH_S`` before it is killed: the parent takes a node that dies sooner, over
+    and over, for a crash loop and stops respawning it."""
+    msg = topo_map_to_msg(latched)
+    msg.revision = 10**9 + 1
+    client.publisher.publish(msg)
+    parent = start_node(model_path, 40, respawn=True)
+    times = []
+    try:
+        _wait_for_reply(client, msg.revision, 60)
+        for _ in range(restarts):
+            time.sleep(QUICK_DEATH_S)
+            (child,) = child_processes(parent.pid)
+            client.replies.clear()
+            killed = time.perf_counter()
+            os.kill(child, signal.SIGKILL)
+            _wait_for_reply(client, msg.revision, 60)
+            times.append(time.perf_counter() - killed)
+    finally:
+        stop_node(parent)
+    return times
+
+
+def _wait_for_reply(client, revision: int, timeout_s: float) -> None:
+    deadline = time.perf_counter() + timeout_s
+    while revision not in client.replies and time.perf_counter() < deadline:
+        rclpy.spin_once(client.node, timeout_sec=0.005)
+    if revision not in client.replies:
+        raise RuntimeError(f"no answer to revision {revision} within {timeout_s:.0f} s")
+
+
 def startup_parts(model_path: Path, latched: TopoMap, repeats: int = 3) -> tuple[float, float, float]:
     """What a restart spends besides ROS, median seconds: a fresh interpreter importing the
     node's module (timed from outside, so interpreter start-up counts), loading the model
@@ -137,6 +179,10 @@ def main() -> int:
                                             capture_output=True, text=True, check=True).stdout) for _ in range(3)]
             print(f"  restart (SIGKILL, new process) to first answer from the latched map: median {statistics.median(times):.2f} s "
                   f"(each: {', '.join(f'{t:.2f}' for t in times)}); importing torch alone takes {statistics.median(imports):.2f} s")
+            warm = respawn_times(client, model_path, big, args.restarts)
+            print(f"  spn_inference --respawn, node process killed (SIGKILL) to the new one's first answer: median "
+                  f"{statistics.median(warm):.2f} s (each: {', '.join(f'{t:.2f}' for t in warm)}); "
+                  f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
             start, loading, infer = startup_parts(model_path, big)
             rest = statistics.median(times) - start - loading - infer
             print(f"  of which: interpreter start and the node's imports {start:.2f} s, model load {loading:.2f} s, "

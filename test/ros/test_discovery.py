@@ -8,7 +8,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from topo_spn.ros.discovery import PROFILE, PROFILE_VARIABLE, use_discovery_profile
+from topo_spn.ros.discovery import PROFILE, PROFILE_VARIABLE, TRANSPORTS_VARIABLE, use_discovery_profile, use_udp_transport
 
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
@@ -30,6 +30,24 @@ def test_the_profile_is_used_unless_the_user_chose_otherwise(tmp_path: Path) -> 
     environ = {}
     assert use_discovery_profile(environ, tmp_path) is None and environ == {}
     assert use_discovery_profile({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}, Path("/")) == PROFILE
+
+
+def test_udp_is_used_unless_the_user_chose_the_transports(tmp_path: Path) -> None:
+    for environ in ({}, {PROFILE_VARIABLE: str(PROFILE)}):  # nothing chosen, or topo_spn's own profile
+        assert use_udp_transport(environ, tmp_path) and environ[TRANSPORTS_VARIABLE] == "UDPv4"
+    for choice in (
+        {TRANSPORTS_VARIABLE: "SHM"},
+        {PROFILE_VARIABLE: "/etc/mine.xml"},
+        {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
+        {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
+        {"TOPO_SPN_DDS_PROFILE": "off"},
+    ):
+        environ = dict(choice)
+        assert not use_udp_transport(environ, tmp_path)
+        assert environ == choice
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
+    environ = {}
+    assert not use_udp_transport(environ, tmp_path) and environ == {}
 
 
 def test_the_profile_sets_the_announcement_period_and_nothing_else() -> None:

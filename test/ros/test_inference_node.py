@@ -269,7 +269,7 @@ def test_a_slow_map_is_abandoned_for_the_newer_one(ros_env, model_path, maps):
     """A large map partitioned afresh takes seconds; a small map published just after it is
     answered without waiting for them: the large one is abandoned (counted on
     /diagnostics), and the node goes on answering."""
-    slow = disjoint_union([maps[4 + i % 5] for i in range(60)])
+    slow = disjoint_union([maps[4 + i % 5] for i in range(200)])  # 24,000 places: 1.4 s of partitioning (7,000: 0.3 s, done too soon)
     with process_group(ros_env) as group:
         _start_node(group, f"model_path:={model_path}", "publish_markers:=false")
         client = Client()

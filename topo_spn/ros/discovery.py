@@ -26,6 +26,7 @@ USER_PROFILE_VARIABLES = (PROFILE_VARIABLE, "FASTDDS_DEFAULT_PROFILES_FILE")
 WORKING_DIRECTORY_PROFILE = "DEFAULT_FASTRTPS_PROFILES.xml"
 SWITCH = "TOPO_SPN_DDS_PROFILE"
 FAST_DDS = "rmw_fastrtps_cpp"
+TRANSPORTS_VARIABLE = "FASTDDS_BUILTIN_TRANSPORTS"
 
 
 def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> Path | None:
@@ -37,3 +38,21 @@ def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, cwd: P
         return None
     environ[PROFILE_VARIABLE] = str(PROFILE)
     return PROFILE
+
+
+def use_udp_transport(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> bool:
+    """Have Fast DDS use UDPv4 alone, not shared memory beside it, in ``environ`` (call before
+    ``rclpy.init``); returns whether it did. For a node that is respawned after SIGKILL
+    (:mod:`topo_spn.ros.respawn`): its successor reuses the killed participant's
+    shared-memory port, and a latched message then reached it 2.3-3.6 s after it started,
+    against 0.22-0.24 s over UDPv4 (six kills each), while a 9,580-place map's latency was
+    the same over either (docs/design.md, "Restarts"). Left alone where the user chose
+    transports, a profile or another RMW, or set ``TOPO_SPN_DDS_PROFILE=off``."""
+    if environ.get(TRANSPORTS_VARIABLE) or environ.get(SWITCH, "").lower() == "off" or environ.get("RMW_IMPLEMENTATION", FAST_DDS) != FAST_DDS:
+        return False
+    if any(environ.get(name) for name in USER_PROFILE_VARIABLES if environ.get(name) != str(PROFILE)):
+        return False
+    if ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists():
+        return False
+    environ[TRANSPORTS_VARIABLE] = "UDPv4"
+    return True

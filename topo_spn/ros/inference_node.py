@@ -50,13 +50,16 @@ from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import METHODS, Beliefs, LoadedModel, ModelLoadError, load_model
 from topo_spn.models.map_evidence import CategoryMismatchError
 from topo_spn.models.superseded import StopCheck, Superseded
+from topo_spn.models.registry import get_method, method_names
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg
 from topo_spn.ros.diagnostics import ERROR, OK, WARN, diagnostic_array
+from topo_spn.ros.discovery import use_udp_transport
 from topo_spn.ros.guard import answering, guarded
 from topo_spn.ros.managed import AUTOSTART, ManagedNode
 from topo_spn.ros.markers import map_markers
 from topo_spn.ros.parameters import ParamSpec, declare
 from topo_spn.ros.qos import LATCHED, STREAM
+from topo_spn.ros.respawn import RESPAWN_FLAG, respawning, take_flag
 from topo_spn.ros.spinning import spin_nodes
 
 WORKER_JOIN_TIMEOUT_S = 10.0
@@ -358,7 +361,18 @@ class SpnInferenceNode(ManagedNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return spin_nodes("spn_inference", [SpnInferenceNode], argv)
+    """``spn_inference [--respawn] [--ros-args ...]``, over UDPv4 unless the user chose the
+    transports (:func:`~topo_spn.ros.discovery.use_udp_transport`: a restarted node gets
+    its latched map seconds sooner). With ``--respawn`` the node runs in a child of a
+    process that has done the imports, and is forked again at once if it dies
+    (:mod:`topo_spn.ros.respawn`)."""
+    respawn, args = take_flag(list(sys.argv if argv is None else argv), RESPAWN_FLAG)
+    use_udp_transport()
+    if not respawn:
+        return spin_nodes("spn_inference", [SpnInferenceNode], args)
+    for name in method_names():  # what a child would import when it loads its model
+        get_method(name)
+    return respawning(lambda: spin_nodes("spn_inference", [SpnInferenceNode], args), "spn_inference")
 
 
 if __name__ == "__main__":
