@@ -18,7 +18,7 @@ setup(
         (f"share/{PACKAGE}/config/training", glob("config/training/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    package_data={PACKAGE: ["py.typed", "ros/fastdds_discovery.xml"]},
+    package_data={PACKAGE: ["py.typed", "ros/fastdds_discovery.xml", "ros/fastdds_localhost_udp.xml", "ros/fastdds_udp.xml"]},
     python_requires=">=3.11",
     install_requires=["setuptools"],
     zip_safe=True,

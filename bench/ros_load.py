@@ -13,9 +13,10 @@ Last, ``spn_inference --respawn``: its node process killed ``--restarts`` times,
 time the seconds from the kill to the respawned node's first answer.
 
 The bench keeps DDS discovery on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-unless the environment says otherwise; a restarted participant found its latched data
-about 3 s later under LOCALHOST than under ROS 2's default SUBNET range, so run it with
-``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` too (docs/design.md, "Restarts").
+unless the environment says otherwise, and prints the range; the node's transport depends
+on it (docs/design.md, "Restarts"), so run it with ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``
+too. The parts of a fresh restart are medians of separate runs: their sum can exceed the
+restart's own median.
 
     .venv/bin/python bench/ros_load.py [--seconds 20] [--restarts 5]
 """

@@ -8,7 +8,18 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from topo_spn.ros.discovery import PROFILE, PROFILE_VARIABLE, TRANSPORTS_VARIABLE, use_discovery_profile, use_udp_transport
+import pytest
+
+from topo_spn.ros.discovery import (
+    LOCALHOST_UDP_PROFILE,
+    PROFILE,
+    PROFILE_VARIABLE,
+    RANGE_VARIABLE,
+    TRANSPORTS_VARIABLE,
+    UDP_PROFILE,
+    use_discovery_profile,
+    use_udp_transport,
+)
 
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
@@ -33,9 +44,18 @@ def test_the_profile_is_used_unless_the_user_chose_otherwise(tmp_path: Path) -> 
 
 
 def test_udp_is_used_unless_the_user_chose_the_transports(tmp_path: Path) -> None:
-    for environ in ({}, {PROFILE_VARIABLE: str(PROFILE)}):  # nothing chosen, or topo_spn's own profile
-        assert use_udp_transport(environ, tmp_path) and environ[TRANSPORTS_VARIABLE] == "UDPv4"
+    for environ in ({}, {PROFILE_VARIABLE: str(PROFILE)}, {RANGE_VARIABLE: "SUBNET"}):  # nothing chosen, or topo_spn's own profile
+        before = dict(environ)
+        assert use_udp_transport(environ, tmp_path) == UDP_PROFILE
+        assert environ == {**before, PROFILE_VARIABLE: str(UDP_PROFILE)}
+    environ = {RANGE_VARIABLE: "LOCALHOST", PROFILE_VARIABLE: str(PROFILE)}  # rmw would add shared memory: Fast DDS's own discovery
+    assert use_udp_transport(environ, tmp_path) == LOCALHOST_UDP_PROFILE
+    assert environ == {RANGE_VARIABLE: "SYSTEM_DEFAULT", PROFILE_VARIABLE: str(LOCALHOST_UDP_PROFILE)}
+    assert use_discovery_profile(environ, tmp_path) is None and environ[PROFILE_VARIABLE] == str(LOCALHOST_UDP_PROFILE)
     for choice in (
+        {RANGE_VARIABLE: "LOCALHOST", "ROS_STATIC_PEERS": "10.0.0.2"},
+        {RANGE_VARIABLE: "OFF"},
+        {"ROS_LOCALHOST_ONLY": "1"},
         {TRANSPORTS_VARIABLE: "SHM"},
         {PROFILE_VARIABLE: "/etc/mine.xml"},
         {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
@@ -43,11 +63,34 @@ def test_udp_is_used_unless_the_user_chose_the_transports(tmp_path: Path) -> Non
         {"TOPO_SPN_DDS_PROFILE": "off"},
     ):
         environ = dict(choice)
-        assert not use_udp_transport(environ, tmp_path)
+        assert use_udp_transport(environ, tmp_path) is None
         assert environ == choice
     (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
     environ = {}
-    assert not use_udp_transport(environ, tmp_path) and environ == {}
+    assert use_udp_transport(environ, tmp_path) is None and environ == {}
+
+
+@pytest.mark.parametrize("profile", [UDP_PROFILE, LOCALHOST_UDP_PROFILE], ids=["default discovery", "localhost"])
+def test_the_udp_profiles_use_udp_alone_with_large_buffers(profile: Path) -> None:
+    """UDPv4 as the only transport, 4 MB socket buffers and the quick announcements; the
+    localhost one also does what rmw_fastrtps sets for LOCALHOST discovery (no multicast,
+    127.0.0.1 as the peer, 32 participants' ports)."""
+    root = ET.parse(profile).getroot()
+    (transport,) = root.findall("f:transport_descriptors/f:transport_descriptor", NS)
+    assert transport.find("f:type", NS).text == "UDPv4"
+    assert [transport.find(f"f:{name}", NS).text for name in ("sendBufferSize", "receiveBufferSize")] == ["4194304"] * 2
+    rtps = root.find("f:participant", NS).find("f:rtps", NS)
+    assert [t.text for t in rtps.findall("f:userTransports/f:transport_id", NS)] == [transport.find("f:transport_id", NS).text]
+    assert rtps.find("f:useBuiltinTransports", NS).text == "false"
+    period = rtps.find("f:builtin/f:discovery_config/f:leaseAnnouncement", NS)
+    assert (int(period.find("f:sec", NS).text), int(period.find("f:nanosec", NS).text)) == (0, 250_000_000)
+    peer = rtps.find("f:builtin/f:initialPeersList/f:locator/f:udpv4/f:address", NS)
+    unicast = rtps.find("f:builtin/f:metatrafficUnicastLocatorList/f:locator/f:udpv4", NS)
+    peers_range = transport.find("f:maxInitialPeersRange", NS)
+    if profile == LOCALHOST_UDP_PROFILE:
+        assert (peer.text, unicast is not None, peers_range.text) == ("127.0.0.1", True, "32")
+    else:
+        assert (peer, unicast, peers_range) == (None, None, None)
 
 
 def test_the_profile_sets_the_announcement_period_and_nothing_else() -> None:
@@ -59,12 +102,13 @@ def test_the_profile_sets_the_announcement_period_and_nothing_else() -> None:
     assert (int(period.find("f:sec", NS).text), int(period.find("f:nanosec", NS).text)) == (0, 250_000_000)
 
 
-def test_fast_dds_loads_the_profile_without_complaint(tmp_path: Path) -> None:
-    """A participant created with the profile: Fast DDS reports a profile it cannot parse
-    (on stdout, as a truncated copy shows) and takes this one silently."""
+def test_fast_dds_loads_the_profiles_without_complaint(tmp_path: Path) -> None:
+    """A participant created with each profile: Fast DDS reports a profile it cannot parse
+    (on stdout, as a truncated copy shows) and takes these silently."""
     script = "import rclpy; rclpy.init(); node = rclpy.create_node('profile_check'); node.destroy_node(); rclpy.shutdown()"
-    good = subprocess.run([sys.executable, "-c", script], env=_env(PROFILE), capture_output=True, text=True, timeout=60)
-    assert good.returncode == 0 and "XMLPARSER" not in good.stdout + good.stderr, good.stdout + good.stderr
+    for profile, discovery in ((PROFILE, "LOCALHOST"), (UDP_PROFILE, "SUBNET"), (LOCALHOST_UDP_PROFILE, "SYSTEM_DEFAULT")):
+        good = subprocess.run([sys.executable, "-c", script], env={**_env(profile), RANGE_VARIABLE: discovery}, capture_output=True, text=True, timeout=60)
+        assert good.returncode == 0 and "XMLPARSER" not in good.stdout + good.stderr, good.stdout + good.stderr
     broken = tmp_path / "broken.xml"
     broken.write_text(PROFILE.read_text()[:200])
     bad = subprocess.run([sys.executable, "-c", script], env=_env(broken), capture_output=True, text=True, timeout=60)

@@ -27,6 +27,9 @@ WORKING_DIRECTORY_PROFILE = "DEFAULT_FASTRTPS_PROFILES.xml"
 SWITCH = "TOPO_SPN_DDS_PROFILE"
 FAST_DDS = "rmw_fastrtps_cpp"
 TRANSPORTS_VARIABLE = "FASTDDS_BUILTIN_TRANSPORTS"
+RANGE_VARIABLE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+UDP_PROFILE = Path(__file__).with_name("fastdds_udp.xml")
+LOCALHOST_UDP_PROFILE = Path(__file__).with_name("fastdds_localhost_udp.xml")
 
 
 def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> Path | None:
@@ -40,19 +43,33 @@ def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, cwd: P
     return PROFILE
 
 
-def use_udp_transport(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> bool:
-    """Have Fast DDS use UDPv4 alone, not shared memory beside it, in ``environ`` (call before
-    ``rclpy.init``); returns whether it did. For a node that is respawned after SIGKILL
+def use_udp_transport(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> Path | None:
+    """Point Fast DDS at a profile that uses UDPv4 alone, not shared memory beside it, in
+    ``environ`` (call before ``rclpy.init``); returns the profile, or None where it left the
+    choice to the user. For a node that is restarted after SIGKILL
     (:mod:`topo_spn.ros.respawn`): its successor reuses the killed participant's
     shared-memory port, and a latched message then reached it 2.3-3.6 s after it started,
-    against 0.22-0.24 s over UDPv4 (six kills each), while a 9,580-place map's latency was
-    the same over either (docs/design.md, "Restarts"). Left alone where the user chose
-    transports, a profile or another RMW, or set ``TOPO_SPN_DDS_PROFILE=off``."""
+    against 0.22-0.24 s over UDPv4 (six kills each). With 4 MB socket buffers a 9,580-place
+    map arrives as fast as over shared memory (docs/design.md, "Restarts").
+
+    Where discovery is kept on the host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``),
+    rmw_fastrtps sets its own transports, shared memory included, over any profile's; there
+    the same localhost discovery is asked of Fast DDS itself (``SYSTEM_DEFAULT`` and
+    ``fastdds_localhost_udp.xml``). Left alone where the user chose transports
+    (``FASTDDS_BUILTIN_TRANSPORTS``), a profile, static peers, the deprecated
+    ``ROS_LOCALHOST_ONLY``, no discovery or another RMW, or set ``TOPO_SPN_DDS_PROFILE=off``."""
     if environ.get(TRANSPORTS_VARIABLE) or environ.get(SWITCH, "").lower() == "off" or environ.get("RMW_IMPLEMENTATION", FAST_DDS) != FAST_DDS:
-        return False
+        return None
     if any(environ.get(name) for name in USER_PROFILE_VARIABLES if environ.get(name) != str(PROFILE)):
-        return False
-    if ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists():
-        return False
-    environ[TRANSPORTS_VARIABLE] = "UDPv4"
-    return True
+        return None
+    if ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists() or environ.get("ROS_LOCALHOST_ONLY") == "1":
+        return None
+    discovery = environ.get(RANGE_VARIABLE, "").upper()
+    if discovery == "OFF" or (discovery == "LOCALHOST" and environ.get("ROS_STATIC_PEERS")):  # rmw adds peers to LOCALHOST only
+        return None
+    profile = UDP_PROFILE
+    if discovery == "LOCALHOST":
+        environ[RANGE_VARIABLE] = "SYSTEM_DEFAULT"
+        profile = LOCALHOST_UDP_PROFILE
+    environ[PROFILE_VARIABLE] = str(profile)
+    return profile
