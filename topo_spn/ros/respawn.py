@@ -21,6 +21,7 @@ Nothing here uses ROS: it is tested with plain child functions (``test/ros/test_
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -50,7 +51,8 @@ def respawning(run: Callable[[], int], program: str, log: Callable[[str], None] 
     def pass_on(signum: int, _frame: FrameType | None) -> None:
         stopping.append(signum)
         if child:
-            os.kill(child, signum)
+            with contextlib.suppress(ProcessLookupError):  # reaped a moment ago
+                os.kill(child, signum)
 
     previous = {signum: signal.signal(signum, pass_on) for signum in STOP_SIGNALS}
     quick_deaths = 0
@@ -58,9 +60,10 @@ def respawning(run: Callable[[], int], program: str, log: Callable[[str], None] 
         while not stopping:
             started = time.monotonic()
             signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)  # none lands between fork and the handlers' reset
+            parent = os.getpid()
             child = os.fork()
             if child == 0:
-                _become_child(previous)
+                _become_child(previous, parent)
                 os._exit(_exit_code(run))
             signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
             status = _wait(child)
@@ -123,7 +126,7 @@ def _exit_code(run: Callable[[], int]) -> int:
         sys.stderr.flush()
 
 
-def _become_child(handlers: dict[int, object]) -> None:
+def _become_child(handlers: dict[int, object], parent: int) -> None:
     """In the forked child: the signal handlers the program had (then the stop signals the
     parent blocked around the fork are delivered to them), its own process group, and
     SIGTERM when the parent dies (Linux; elsewhere an orphan runs on until stopped)."""
@@ -133,7 +136,7 @@ def _become_child(handlers: dict[int, object]) -> None:
     os.setpgid(0, 0)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-        if os.getppid() == 1:  # the parent died before prctl took effect
+        if os.getppid() != parent:  # the parent died before prctl took effect
             os._exit(1)
 
 
