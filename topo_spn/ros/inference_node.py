@@ -49,8 +49,8 @@ from topo_spn.graph.limits import DEFAULT_MAX_DEGREE, DEFAULT_MAX_PLACES, MapLim
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.loading import METHODS, Beliefs, LoadedModel, ModelLoadError, load_model
 from topo_spn.models.map_evidence import CategoryMismatchError
-from topo_spn.models.superseded import StopCheck, Superseded
 from topo_spn.models.registry import get_method, method_names
+from topo_spn.models.superseded import StopCheck, Superseded
 from topo_spn.ros.conversions import MessageError, msg_to_topo_map, semantic_map_msg
 from topo_spn.ros.diagnostics import ERROR, OK, WARN, diagnostic_array
 from topo_spn.ros.discovery import use_udp_transport
