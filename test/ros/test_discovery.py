@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pytest
@@ -24,22 +25,31 @@ from topo_spn.ros.discovery import (
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
 
+USER_CHOICES = (
+    {PROFILE_VARIABLE: "/etc/mine.xml"},
+    {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
+    {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
+    {"TOPO_SPN_DDS_PROFILE": "off"},
+)
+
+
+def _leaves_alone(use: Callable[[dict[str, str], Path], Path | None], choices: Sequence[dict[str, str]], tmp_path: Path) -> None:
+    """``use`` returns None and leaves the environment as the user set it for each of
+    ``choices``, and for a profile in the working directory (written last, in ``tmp_path``)."""
+    for choice in choices:
+        environ = dict(choice)
+        assert use(environ, tmp_path) is None
+        assert environ == choice
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
+    environ = {}
+    assert use(environ, tmp_path) is None and environ == {}
+
+
 def test_the_profile_is_used_unless_the_user_chose_otherwise(tmp_path: Path) -> None:
     environ: dict[str, str] = {}
     assert use_discovery_profile(environ, tmp_path) == PROFILE
     assert environ == {PROFILE_VARIABLE: str(PROFILE)}
-    for choice in (
-        {PROFILE_VARIABLE: "/etc/mine.xml"},
-        {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
-        {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
-        {"TOPO_SPN_DDS_PROFILE": "off"},
-    ):
-        environ = dict(choice)
-        assert use_discovery_profile(environ, tmp_path) is None
-        assert environ == choice  # left as the user set it
-    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
-    environ = {}
-    assert use_discovery_profile(environ, tmp_path) is None and environ == {}
+    _leaves_alone(use_discovery_profile, USER_CHOICES, tmp_path)
     assert use_discovery_profile({"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}, Path("/")) == PROFILE
 
 
@@ -52,22 +62,13 @@ def test_udp_is_used_unless_the_user_chose_the_transports(tmp_path: Path) -> Non
     assert use_udp_transport(environ, tmp_path) == LOCALHOST_UDP_PROFILE
     assert environ == {RANGE_VARIABLE: "SYSTEM_DEFAULT", PROFILE_VARIABLE: str(LOCALHOST_UDP_PROFILE)}
     assert use_discovery_profile(environ, tmp_path) is None and environ[PROFILE_VARIABLE] == str(LOCALHOST_UDP_PROFILE)
-    for choice in (
+    transport_choices = (
         {RANGE_VARIABLE: "LOCALHOST", "ROS_STATIC_PEERS": "10.0.0.2"},
         {RANGE_VARIABLE: "OFF"},
         {"ROS_LOCALHOST_ONLY": "1"},
         {TRANSPORTS_VARIABLE: "SHM"},
-        {PROFILE_VARIABLE: "/etc/mine.xml"},
-        {"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"},
-        {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
-        {"TOPO_SPN_DDS_PROFILE": "off"},
-    ):
-        environ = dict(choice)
-        assert use_udp_transport(environ, tmp_path) is None
-        assert environ == choice
-    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")
-    environ = {}
-    assert use_udp_transport(environ, tmp_path) is None and environ == {}
+    )
+    _leaves_alone(use_udp_transport, (*transport_choices, *USER_CHOICES), tmp_path)
 
 
 @pytest.mark.parametrize("profile", [UDP_PROFILE, LOCALHOST_UDP_PROFILE], ids=["default discovery", "localhost"])

@@ -20,7 +20,7 @@ from topo_spn_msgs.msg import SemanticMap, TopologicalMap
 
 from topo_spn.ros.conversions import topo_map_to_msg
 from topo_spn.ros.qos import LATCHED
-from topo_spn.ros.respawn import QUICK_DEATHS, RESPAWN_FLAG, child_processes, take_flag
+from topo_spn.ros.respawn import QUICK_DEATHS, RESPAWN_FLAG, child_processes, is_alive, take_flag
 
 
 def _respawning(tmp_path: Path, child_body: str, quick_death_s: float | None = None) -> tuple[int, list[str], str]:
@@ -91,20 +91,13 @@ def test_sigterm_to_the_parent_stops_the_child_and_a_killed_parent_takes_its_chi
             code = parent.wait(timeout=10)
             assert code == (0 if signum == signal.SIGTERM else -signal.SIGKILL)
             deadline = time.monotonic() + 10
-            while Path(f"/proc/{child}").exists() and "State:\tZ" not in _status(child) and time.monotonic() < deadline:
+            while is_alive(child) and time.monotonic() < deadline:
                 time.sleep(0.01)
-            assert not Path(f"/proc/{child}").exists() or "State:\tZ" in _status(child), f"the child outlived a parent stopped by {signum.name}"
+            assert not is_alive(child), f"the child outlived a parent stopped by {signum.name}"
         finally:
             if parent.poll() is None:
                 parent.kill()
             parent.communicate()
-
-
-def _status(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/status").read_text()
-    except FileNotFoundError:
-        return ""
 
 
 @pytest.mark.parametrize(
@@ -149,4 +142,4 @@ def test_a_killed_node_is_respawned_and_answers_the_latched_map_again(ros_env, m
         _, err = parent.communicate(timeout=20)
     assert parent.returncode == 0, err
     assert "spn_inference: the node process was killed by SIGKILL; starting it again" in err
-    assert not Path(f"/proc/{second}").exists() or "State:\tZ" in _status(second)
+    assert not is_alive(second)

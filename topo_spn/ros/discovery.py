@@ -17,7 +17,7 @@ This Fast DDS (2.14) reads ``FASTRTPS_DEFAULT_PROFILES_FILE`` and, without it, a
 from __future__ import annotations
 
 import os
-from collections.abc import MutableMapping
+from collections.abc import Mapping, MutableMapping
 from pathlib import Path
 
 PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
@@ -35,12 +35,21 @@ LOCALHOST_UDP_PROFILE = Path(__file__).with_name("fastdds_localhost_udp.xml")
 def use_discovery_profile(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> Path | None:
     """Point Fast DDS at topo_spn's participant profile in ``environ`` (call before
     ``rclpy.init``); returns the profile, or None where it left the choice to the user."""
-    if environ.get(SWITCH, "").lower() == "off" or environ.get("RMW_IMPLEMENTATION", FAST_DDS) != FAST_DDS:
-        return None
-    if any(environ.get(name) for name in USER_PROFILE_VARIABLES) or ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists():
+    if _left_to_the_user(environ, cwd):
         return None
     environ[PROFILE_VARIABLE] = str(PROFILE)
     return PROFILE
+
+
+def _left_to_the_user(environ: Mapping[str, str], cwd: Path | None, ours: str | None = None) -> bool:
+    """Whether the user took Fast DDS's configuration into their own hands: the switch is
+    off, another RMW runs, or a profile is chosen (by either variable, other than ``ours``,
+    or in the working directory)."""
+    if environ.get(SWITCH, "").lower() == "off" or environ.get("RMW_IMPLEMENTATION", FAST_DDS) != FAST_DDS:
+        return True
+    if any(environ.get(name) and environ.get(name) != ours for name in USER_PROFILE_VARIABLES):
+        return True
+    return ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists()
 
 
 def use_udp_transport(environ: MutableMapping[str, str] = os.environ, cwd: Path | None = None) -> Path | None:
@@ -58,11 +67,7 @@ def use_udp_transport(environ: MutableMapping[str, str] = os.environ, cwd: Path 
     ``fastdds_localhost_udp.xml``). Left alone where the user chose transports
     (``FASTDDS_BUILTIN_TRANSPORTS``), a profile, static peers, the deprecated
     ``ROS_LOCALHOST_ONLY``, no discovery or another RMW, or set ``TOPO_SPN_DDS_PROFILE=off``."""
-    if environ.get(TRANSPORTS_VARIABLE) or environ.get(SWITCH, "").lower() == "off" or environ.get("RMW_IMPLEMENTATION", FAST_DDS) != FAST_DDS:
-        return None
-    if any(environ.get(name) for name in USER_PROFILE_VARIABLES if environ.get(name) != str(PROFILE)):
-        return None
-    if ((cwd or Path.cwd()) / WORKING_DIRECTORY_PROFILE).exists() or environ.get("ROS_LOCALHOST_ONLY") == "1":
+    if _left_to_the_user(environ, cwd, ours=str(PROFILE)) or environ.get(TRANSPORTS_VARIABLE) or environ.get("ROS_LOCALHOST_ONLY") == "1":
         return None
     discovery = environ.get(RANGE_VARIABLE, "").upper()
     if discovery == "OFF" or (discovery == "LOCALHOST" and environ.get("ROS_STATIC_PEERS")):  # rmw adds peers to LOCALHOST only

@@ -98,13 +98,14 @@ def child_processes(pid: int, timeout_s: float = 10.0) -> list[int]:
     deadline = time.monotonic() + timeout_s
     while True:
         listed = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-        alive = [int(child) for child in listed if _alive(int(child))]
+        alive = [int(child) for child in listed if is_alive(int(child))]
         if alive or time.monotonic() > deadline:
             return alive
         time.sleep(0.001)
 
 
-def _alive(pid: int) -> bool:
+def is_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux ``/proc``)."""
     try:
         return "\nState:\tZ" not in Path(f"/proc/{pid}/status").read_text()
     except FileNotFoundError:

@@ -456,13 +456,13 @@ class MapBP:
             for flags, previous_flags in ((state.known, old.known), (state.counted, old.counted), (state.again, old.again)):
                 flags.append(torch.from_numpy(previous_flags[j].numpy()[source] & ~new))  # numpy: 3x torch's bool gather
             state.stale.append(torch.from_numpy(np.asarray(recomputed[f.group], dtype=bool) | new))
-            dissolved = np.ones(previous._factors[j].index.shape[0], dtype=bool)
+        for j, f in enumerate(previous._factors):  # every template's, also one with no occurrence left (kept: empty)
+            dissolved = np.ones(f.index.shape[0], dtype=bool)
             dissolved[kept[f.group][kept[f.group] >= 0]] = False
-            _take_out(total, previous._factors[j].index, old.exponent[j], old.log_mu[j], np.nonzero(dissolved)[0], renumbered)
-        present = {f.group for f in self._factors}
-        for j, f in enumerate(previous._factors):  # a template with no occurrence left: every one dissolved
-            if f.group not in present:
-                _take_out(total, f.index, old.exponent[j], old.log_mu[j], np.arange(f.index.shape[0]), renumbered)
+            dissolved_rows = torch.from_numpy(np.nonzero(dissolved)[0])
+            gone = f.index.index_select(0, dissolved_rows)
+            contribution = old.exponent[j].index_select(1, dissolved_rows)[..., None, None] * old.log_mu[j].index_select(1, dissolved_rows)
+            add_at(total, 1, renumbered[gone].flatten(), -contribution.flatten(1, 2))
         total[0, : self.num_places] += self.log_unary
         total[0, self.num_places] = 0
         if grown:
@@ -470,15 +470,6 @@ class MapBP:
         else:
             state.lam[0, renumbered[:old_n][renumbered[:old_n] < self.num_places]] = old.lam[0, renumbered[:old_n] < self.num_places]
         return state
-
-
-def _take_out(total: Tensor, index: Tensor, exponent: Tensor, log_mu: Tensor, rows: np.ndarray, renumbered: Tensor) -> None:
-    """Subtract from ``total`` [1, N + 1, C] what the previous revision's occurrences ``rows``
-    of one group (gather ``index``, ``exponent`` [1, n], messages ``log_mu``) had added,
-    at their places' new rows (``renumbered``; removed places and PAD: row N)."""
-    rows_t = torch.from_numpy(rows)
-    contribution = exponent.index_select(1, rows_t)[..., None, None] * log_mu.index_select(1, rows_t)
-    add_at(total, 1, renumbered[index.index_select(0, rows_t)].flatten(), -contribution.flatten(1, 2))
 
 
 def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
