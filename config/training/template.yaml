@@ -27,7 +27,7 @@ model:
     unary_floor: 0.01        # every class keeps >= 1 % prior: classes unseen in training stay possible
     iterations: 30           # parallel updates at most (COLD maps converge in ~6)
     damping: 0.5             # applied once the messages stop converging (see BPSettings)
-    tolerance: 0.001         # stop when no log message changes more
+    tolerance: 0.003         # stop when no log message changes more (see BPSettings)
   # Mixing (beliefs: partitions): prior = the average of the K partitions' own exact marginals (an ensemble);
   # posterior = the instance SPN's exact marginals, each partition weighted by how well it
   # explains the evidence. On COLD the posterior favours partitions that put unknown places

@@ -11,7 +11,7 @@ import torch
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
-from topo_spn.models.template.factor import SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor, table_mpe
+from topo_spn.models.template.factor import HALVES_ENTRIES, SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor, table_mpe
 from topo_spn.models.template.map_beliefs import BPSettings, MapBP
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
@@ -238,18 +238,22 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
 
 def test_tabulated_templates_give_the_slot_sums_of_their_spn() -> None:
     """Every template whose joint is small enough is tabulated: pairs and threes swept while
-    the batch is small and contracted slot by slot above, a larger template (a star, a pair
-    of threes) swept while small and contracted in two halves above; every path's slot sums equal
-    dS/dlam of the SPN (autograd through its upward pass), as do the SPN passes of an
-    untabulated factor."""
+    the batch is small and contracted slot by slot above, a star (five slots) swept while
+    small and contracted in two halves above, a pair of threes (two equal halves) read by
+    leave-one-out products and contracted in two halves past ``HALVES_ENTRIES``; every
+    path's slot sums equal dS/dlam of the SPN (autograd through its upward pass), as do the
+    SPN passes of an untabulated factor."""
     spns = template_spns(["pair_of_threes", "star", "three", "pair", "singleton"])
     made = factors(spns)
     assert all(made[name].table is not None for name in ("pair_of_threes", "star", "three", "pair"))
     rng = np.random.default_rng(5)
     small = SMALL_BATCH_ENTRIES // made["star"].table.numel()
     swept = SWEPT_ENTRIES // made["three"].table.numel()
-    six = SMALL_BATCH_ENTRIES // made["pair_of_threes"].table.numel()
-    cases = (("three", 4), ("three", swept + 1), ("pair", 4), ("star", 4), ("star", small + 1), ("pair_of_threes", 3), ("pair_of_threes", six + 1))
+    six = HALVES_ENTRIES // made["pair_of_threes"].table.numel()
+    cases = (
+        ("three", 4), ("three", swept + 1), ("pair", 4), ("star", 4), ("star", small + 1),
+        ("pair_of_threes", 1), ("pair_of_threes", 3), ("pair_of_threes", six), ("pair_of_threes", six + 1),
+    )
     for name, rows in cases:
         lam = torch.from_numpy(rng.random((rows, spns[name].num_vars, C)))
         with torch.enable_grad():

@@ -24,7 +24,9 @@ model's six-place template (4 classes, one thread): 0.22 / 0.59 / 1.8 / 8.6 / 20
 100 / 500 / 2,000 / 8,000 / 20,000 rows against 1.3 / 2.7 / 10 / 40 / 96 ms as SPN passes
 and 0.51 / 1.9 / 5.9 ms at 100 / 256 / 1,000 rows swept. On a handful of rows the sweep's
 fewer operations win (0.11 against 0.14 ms at 2 rows; even at 8): hence
-``SMALL_BATCH_ENTRIES`` (docs/design.md, "Map-wide beliefs").
+``SMALL_BATCH_ENTRIES`` (docs/design.md, "Map-wide beliefs"). A table of two equal halves
+(six slots, or four) is read on small and middling batches by leave-one-out products instead
+(:func:`_leave_one_out_slot_sums`), in fewer operations than either: up to ``HALVES_ENTRIES``.
 
 The sweep (one contraction down the slots and one back up, reverse mode, every slot in one
 sweep) also beats the per-slot contractions of a pair's or a three's table while a
@@ -36,6 +38,7 @@ a three at 5 / 500 / 4,000 / 10,000 rows 0.12 / 0.22 / 1.01 / 2.34 ms swept agai
 
 from __future__ import annotations
 
+import functools
 import itertools
 import string
 from collections.abc import Callable
@@ -49,7 +52,8 @@ from topo_spn.spn.model import SPN, LogWeights
 TABLE_ENTRIES = 2**15  # a template is tabulated when its joint has at most this many states (memory)
 TABLE_SLOTS = 3  # a table of at most this many slots is swept, then contracted slot by slot ...
 SWEPT_ENTRIES = 2**18  # ... past this many rows x entries
-SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond
+SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond ...
+HALVES_ENTRIES = 2**20  # ... except that a table of two equal halves is read by leave-one-out products up to here
 MPE_TABLE_ENTRIES = 2**18  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
@@ -63,6 +67,7 @@ class TemplateFactor:
     spn: SPN
     weights: LogWeights
     log_slot_marginals: Tensor
+    inverse_slot_marginals: Tensor  # 1 / q_{T,s}: BP divides its slot sums by them
     table: Tensor | None
     log_max_table: Tensor | None = None
 
@@ -82,7 +87,8 @@ class TemplateFactor:
         ones = torch.ones(1, size, c, dtype=spn.dtype)
         _, grad = spn.log_likelihood_and_grad(ones, weights)
         q = grad[0] / grad[0].sum(dim=1, keepdim=True)
-        return cls(spn, weights, q.clamp_min(1e-30).log(), table, log_max_table)
+        q = q.clamp_min(1e-30)
+        return cls(spn, weights, q.log(), 1 / q, table, log_max_table)
 
     def slot_sums(self, lam: Tensor) -> Tensor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
@@ -101,6 +107,8 @@ def table_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     size = lam.shape[1]
     entries = lam.shape[0] * table.numel()
     if size > TABLE_SLOTS:
+        if size % 2 == 0 and entries <= HALVES_ENTRIES:
+            return _leave_one_out_slot_sums(table, lam)
         return _swept_slot_sums(table, lam) if entries <= SMALL_BATCH_ENTRIES else _split_slot_sums(table, lam)
     if entries <= SWEPT_ENTRIES:
         return _swept_slot_sums(table, lam)
@@ -156,6 +164,47 @@ def _split_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     return torch.cat(
         [_row_swept_slot_sums(_outer(second) @ between.T, first), _row_swept_slot_sums(_outer(first) @ between, second)], dim=1
     )
+
+
+def _leave_one_out_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+    """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C] for
+    a table of two equal halves (|T| even, >= 4). As in :func:`_split_slot_sums`, each
+    half's outer product times the table gives each row a table over the other half; a
+    slot's sums are then that table times the product of its half's *other* slots, summed
+    by the slot's own state. Both halves go through each step together, and every step is
+    one operation on [B, 2, ...]: about 10 in all, where the split's per-row sweeps take
+    some 50 (six slots, 4 classes, one thread: 0.03 / 0.04 / 0.07 / 0.16 ms at 1 / 8 / 50 /
+    150 rows against 0.09 / 0.09 / 0.13 / 0.20 ms split, and the sweep's 0.07 / 0.10 / 0.29
+    / 0.75 ms). Its last product is |T| times wider than the split's table, so from about
+    ``HALVES_ENTRIES`` rows x entries on the split wins (the two even at 400-500 rows of six
+    slots, 3.5 against 0.82 ms at 1,000; even at 2^20 with 5 or 10 classes too)."""
+    batch, size, c = lam.shape
+    half = size // 2
+    gather, select = _leave_one_out_plan(half, c, lam.dtype)
+    at = lam.reshape(batch, size * c).index_select(1, gather).view(batch, 2, half, c**half)  # each slot's lam at each entry of its half
+    slots = [at[:, :, t] for t in range(half)]
+    before, after = slots[:1], slots[-1:]  # products of the first / last t + 1 slots
+    for t in range(1, half - 1):
+        before.append(before[-1] * slots[t])
+        after.append(after[-1] * slots[half - 1 - t])
+    others = torch.stack([after[-1]] + [before[t - 1] * after[half - 2 - t] for t in range(1, half - 1)] + [before[-1]], dim=2)
+    outer = others[:, :, 0] * slots[0]  # [B, 2, C^half] each half's outer product
+    between = table.reshape(c**half, c**half)
+    tables = torch.stack([outer[:, 1] @ between.T, outer[:, 0] @ between], dim=1)  # each half's table, the other half contracted
+    return ((tables[:, :, None] * others).view(batch, size * c**half) @ select).view(batch, size, c)
+
+
+@functools.lru_cache(maxsize=16)
+def _leave_one_out_plan(half: int, c: int, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+    """For :func:`_leave_one_out_slot_sums`: the index [2 * half * C^half] into a row's flat
+    ``lam`` [|T| * C] of each slot's state at each entry of its half's table (first slot
+    slowest), and the [2 * half * C^half, |T| * C] 0/1 matrix that sums each slot's entries
+    by that state (the same index, as columns)."""
+    states = torch.tensor(list(itertools.product(range(c), repeat=half)), dtype=torch.long)  # [C^half, half]
+    gather = (torch.arange(2 * half).view(2, half, 1) * c + states.T[None]).flatten()
+    select = torch.zeros(gather.numel(), 2 * half * c, dtype=dtype)
+    select[torch.arange(gather.numel()), gather] = 1
+    return gather, select
 
 
 def _outer(lam: Tensor) -> Tensor:

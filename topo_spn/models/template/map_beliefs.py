@@ -50,7 +50,7 @@ iterated until they change less than ``tolerance``: all occurrences of one templ
 in parallel, the templates in turn, each reading the messages the previous ones just sent
 (on the synthetic 1,024-place building 17 updates instead of 19 in parallel, the same fixed
 point). Only what can still change is recomputed: a factor none of whose free places
-moved, or with a single free place (whose message, an exact conditional given the clamped
+moved (received a message that changed by the tolerance or more), or with a single free place (whose message, an exact conditional given the clamped
 others, is final after the first update), is not evaluated again. On a factor graph that is a
 tree, with alpha = 1, the beliefs are the exact marginals of the product (tested).
 One-place occurrences are constant ratio factors (psi = 1) and send nothing; their slot
@@ -92,6 +92,15 @@ class BPSettings:
     log message, and the geometric ``damping`` of the messages (0: none), switched on only
     after ``UNDAMPED_UPDATES`` updates without convergence.
 
+    Why a tolerance of 3e-3, not 1e-3: with soft evidence at every visited place (a place
+    classifier's), the last updates of a warm start creep down a slow mode (each change
+    about 0.8 of the one before), so the tighter stop costs a third more updates for
+    beliefs that move by less than 1e-3. Measured on the bench's growing 139-place floor
+    (COLD-trained model): a median 9 warm updates instead of 13, the largest belief
+    difference to BP converged to 1e-6 1.2e-3 instead of 4.3e-4; hidden-place accuracy over
+    the revisions of COLD maps grown from half their size, cross-building, was the same
+    with observed categories and with soft evidence (one place of 53,577 differs).
+
     Why damp only then: the tempered messages usually converge undamped in ~6 updates on
     COLD-sized maps, three times faster than with damping 0.5 throughout; on a 1,024-place
     building some messages oscillated undamped (135 updates); damped after the first 8
@@ -119,7 +128,7 @@ class BPSettings:
     unary_floor: float = 0.01
     iterations: int = 30
     damping: float = 0.5
-    tolerance: float = 1e-3
+    tolerance: float = 3e-3
 
     def __post_init__(self) -> None:
         if not 0 <= self.unary_floor < 1:
@@ -145,6 +154,7 @@ class _Factors:
     index: Tensor  # long [n, |T|], PAD slots -> row num_places (a dummy row)
     filled: Tensor  # bool [n, |T|]
     alpha: Tensor  # [n, 1, 1] the exponent of each occurrence's messages
+    padded: bool  # whether some occurrence has an empty slot
 
     def subset(self, keep: Tensor) -> _Factors:
         """The occurrences where ``keep`` [n] is true."""
@@ -166,15 +176,14 @@ class _Factors:
         the same shape, of all occurrences or of those at ``rows`` (PAD slots are
         marginalised, whatever their cavity)."""
         batch, n, size, c = log_cavity.shape
-        filled = self.filled if rows is None else self.filled.index_select(0, rows)
-        log_q = self.factor.log_slot_marginals
-        log_lam = log_cavity - log_q
-        log_lam = log_lam - log_lam.amax(dim=3, keepdim=True)
-        lam = torch.where(filled[None, :, :, None], log_lam.exp(), torch.ones((), dtype=log_lam.dtype))
+        log_lam = log_cavity - self.factor.log_slot_marginals
+        lam = (log_lam - log_lam.amax(dim=3, keepdim=True)).exp()
+        if self.padded:  # none of the default templates has empty slots: two operations saved per update
+            filled = self.filled if rows is None else self.filled.index_select(0, rows)
+            lam = torch.where(filled[None, :, :, None], lam, torch.ones((), dtype=lam.dtype))
         sums = self.factor.slot_sums(lam.reshape(batch * n, size, c))
-        log_mu = sums.reshape(batch, n, size, c).clamp_min(1e-30).log() - log_q
-        log_mu = log_mu - torch.logsumexp(log_mu, dim=3, keepdim=True)
-        return log_mu.clamp_min(LOG_FLOOR)
+        ratio = sums.reshape(batch, n, size, c).clamp_min(1e-30) * self.factor.inverse_slot_marginals
+        return (ratio / ratio.sum(dim=3, keepdim=True)).log().clamp_min(LOG_FLOOR)  # torch's logsumexp: 3x this on 4 classes
 
 
 @dataclass(frozen=True)
@@ -242,9 +251,10 @@ class MapBP:
         for group, (occ, alpha) in enumerate(zip(partitions.occurrences, self.weights.alphas)):
             if len(occ) == 0 or occ.template.size == 1:
                 continue
-            filled = torch.from_numpy(occ.places >= 0)
+            filled = occ.places >= 0
             alpha_t = torch.from_numpy(alpha).to(dtype)[:, None, None]
-            factors.append(_Factors(template_factors[occ.template.name], group, torch.from_numpy(occ.slots_reading(n)), filled, alpha_t))
+            index = torch.from_numpy(occ.slots_reading(n))
+            factors.append(_Factors(template_factors[occ.template.name], group, index, torch.from_numpy(filled), alpha_t, not filled.all()))
         floor = self.settings.unary_floor
         if floor * num_states >= 1:
             raise ValueError(f"unary_floor {floor} leaves nothing of the prior of {num_states} categories")
@@ -338,6 +348,7 @@ class MapBP:
             touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
             touched[rows] = True
             active.append(torch.nonzero(state.counted[i] & (~state.known[i] | touched))[:, 0])
+            state.known[i][active[-1]] = True  # the first update below computes them (a failed query drops the state)
         total, log_mu = state.total, state.log_mu
         free = ~fixed
         again: list[Tensor] | None = None  # rows of the occurrences that can change again
@@ -351,18 +362,17 @@ class MapBP:
                 if rows.numel() == 0:
                     continue
                 index = f.index.index_select(0, rows)
+                flat = index.flatten()
                 exponent = state.exponent[i].index_select(1, rows)[..., None, None]
                 old = log_mu[i].index_select(1, rows)
-                new = f.messages(total[:, index] + log_lam[:, index] - exponent * old, rows)
+                new = f.messages((total.index_select(1, flat) + log_lam.index_select(1, flat)).view(old.shape) - exponent * old, rows)
                 if damping:
                     new = damping * old + (1 - damping) * new
-                    new = new - torch.logsumexp(new, dim=3, keepdim=True)
+                    new = new - new.exp().sum(dim=3, keepdim=True).log()  # both >= LOG_FLOOR: exp is safe
                 step = new - old
-                changed = step.abs().amax(dim=(0, 2, 3)) >= s.tolerance  # per occurrence
                 log_mu[i].index_copy_(1, rows, new)
-                state.known[i][rows] = True
-                add_at(change, 1, index.flatten(), (exponent * step).flatten(1, 2))
-                moved[index[changed].flatten()] = True
+                add_at(change, 1, flat, (exponent * step).flatten(1, 2))
+                moved[flat[(step.abs().amax(dim=3) >= s.tolerance).any(dim=0).flatten()]] = True  # slots whose message moved
             if not in_turn:
                 total += change
             iterations += 1
