@@ -50,8 +50,9 @@ iterated until they change less than ``tolerance``: all occurrences of one templ
 in parallel, the templates in turn, each reading the messages the previous ones just sent
 (on the synthetic 1,024-place building 17 updates instead of 19 in parallel, the same fixed
 point). Only what can still change is recomputed: a factor none of whose free places
-moved (received a message that changed by the tolerance or more), or with a single free place (whose message, an exact conditional given the clamped
-others, is final after the first update), is not evaluated again. On a factor graph that is a
+moved (received a message that changed by the tolerance or more), or with a single free
+place (whose message, an exact conditional given the clamped others, is final after the
+first update), is not evaluated again. On a factor graph that is a
 tree, with alpha = 1, the beliefs are the exact marginals of the product (tested).
 One-place occurrences are constant ratio factors (psi = 1) and send nothing; their slot
 marginal enters p_v.
