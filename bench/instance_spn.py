@@ -194,7 +194,7 @@ def main() -> int:
         f"{'beliefs warm':>13s} {'BP iter':>8s} {'infer cold':>11s} {'infer warm':>11s} {'us/place':>9s}"
     )
     if args.growing_only:
-        growing_table(model, [(name, topo_map) for name, topo_map in maps if not name.startswith("COLD")])
+        growing_table(model, maps)
         return 0
     print(header)
     print("-" * len(header))
@@ -220,7 +220,7 @@ def main() -> int:
                 f"{beliefs_warm:>11.1f}ms {iterations:>8d} {cold:>9.1f}ms {warm:>9.1f}ms {1e3 * cold / n:>9.1f}"
             )
             model.clear_cache()  # keep memory flat across the big maps
-    growing_table(model, [(name, topo_map) for name, topo_map in maps if not name.startswith("COLD")])
+    growing_table(model, maps)
     return 0
 
 
