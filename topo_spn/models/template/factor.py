@@ -54,7 +54,7 @@ TABLE_SLOTS = 3  # a table of at most this many slots is swept, then contracted 
 SWEPT_ENTRIES = 2**18  # ... past this many rows x entries
 SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond ...
 HALVES_ENTRIES = 2**20  # ... except that a table of two equal halves is read by leave-one-out products up to here
-MPE_TABLE_ENTRIES = 2**18  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
+MPE_TABLE_ENTRIES = 2**20  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
 @dataclass(frozen=True)
@@ -140,8 +140,10 @@ def table_mpe(log_max_table: Tensor, lam: Tensor) -> tuple[Tensor, Tensor]:
     ``max_{x, y} P(x, y) prod_v lam_v(x_v) = max_x (max_y P(x, y)) prod_v lam_v(x_v)``: a
     maximum over the table plus each row's log-likelihoods, where the SPN's max-product pass
     and decoding cost their many operations whatever the batch (six slots, 4 classes, one
-    thread: 0.19 against 2.0 ms on 2 rows; the SPN is cheaper from about 100 rows, hence
-    ``MPE_TABLE_ENTRIES``). Ties go to the lowest assignment, first slot most significant."""
+    thread: 0.19 against 2.0 ms on 2 rows, 0.81 / 1.21 / 2.05 against 1.05 / 1.43 / 2.18 ms
+    on 100 / 150 / 250 rows; the SPN is cheaper from about 256 rows, 2.7 against 3.6 ms on
+    400, hence ``MPE_TABLE_ENTRIES``; it was 2^18 until 2026-12-24, from an older measurement
+    of 100 rows). Ties go to the lowest assignment, first slot most significant."""
     batch, size, c = lam.shape
     log_lam = lam.log()
     total = log_lam[:, 0]
