@@ -93,8 +93,7 @@ def restart_times(client, model_path: Path, latched: TopoMap, restarts: int) -> 
         client.replies.clear()
         started = time.perf_counter()
         process = start_node(model_path, 40)
-        while msg.revision not in client.replies and time.perf_counter() < started + 60:
-            rclpy.spin_once(client.node, timeout_sec=0.005)
+        _answered(client, msg.revision, 60)
         times.append(time.perf_counter() - started)
         os.killpg(process.pid, signal.SIGKILL)
         process.wait(timeout=10)
@@ -128,11 +127,16 @@ def respawn_times(client, model_path: Path, latched: TopoMap, restarts: int) -> 
 
 
 def _wait_for_reply(client, revision: int, timeout_s: float) -> None:
+    if not _answered(client, revision, timeout_s):
+        raise RuntimeError(f"no answer to revision {revision} within {timeout_s:.0f} s")
+
+
+def _answered(client, revision: int, timeout_s: float) -> bool:
+    """Spin ``client`` until it has the answer to ``revision`` or ``timeout_s`` passed; whether it has."""
     deadline = time.perf_counter() + timeout_s
     while revision not in client.replies and time.perf_counter() < deadline:
         rclpy.spin_once(client.node, timeout_sec=0.005)
-    if revision not in client.replies:
-        raise RuntimeError(f"no answer to revision {revision} within {timeout_s:.0f} s")
+    return revision in client.replies
 
 
 def startup_parts(model_path: Path, latched: TopoMap, repeats: int = 3) -> tuple[float, float, float]:

@@ -142,14 +142,12 @@ def _become_child(handlers: dict[int, object], parent: int) -> None:
 
 
 def _wait(pid: int) -> int:
-    """The wait status of child ``pid``, waiting through signals that interrupt the wait."""
-    while True:
-        try:
-            return os.waitpid(pid, 0)[1]
-        except ChildProcessError:
-            return 0
-        except InterruptedError:
-            continue
+    """The wait status of child ``pid`` (0 if it is gone already). A stop signal does not
+    end the wait: its handler returns, and Python retries the call (PEP 475)."""
+    try:
+        return os.waitpid(pid, 0)[1]
+    except ChildProcessError:
+        return 0
 
 
 def _how_it_ended(status: int) -> str:
