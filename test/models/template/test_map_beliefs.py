@@ -11,7 +11,17 @@ import torch
 
 from topo_spn.graph.partition import Occurrences, PartitionSet, partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_by_name, template_list
-from topo_spn.models.template.factor import HALVES_ENTRIES, SMALL_BATCH_ENTRIES, SWEPT_ENTRIES, TemplateFactor, table_mpe, table_slot_sums
+from topo_spn.models.template.factor import (
+    HALVES_ENTRIES,
+    SMALL_BATCH_ENTRIES,
+    SMALL_TABLE_ENTRIES,
+    SWEPT_ENTRIES,
+    TABLE_SLOTS,
+    TemplateFactor,
+    slot_matrix,
+    table_mpe,
+    table_slot_sums,
+)
 from topo_spn.models.template.map_beliefs import BPSettings, MapBP
 from topo_spn.spn.model import SPN
 from topo_spn.spn.structure import SPNConfig
@@ -236,25 +246,31 @@ def test_the_unary_floor_keeps_a_class_the_templates_never_saw_possible(tree) ->
         MapBP(parts, edges, factors(spns), settings=BPSettings(unary_floor=0.4))
 
 
-@pytest.mark.parametrize(("size", "c"), [(4, 4), (5, 3), (6, 4), (8, 3)])
+@pytest.mark.parametrize(("size", "c"), [(2, 4), (3, 4), (3, 10), (4, 4), (5, 3), (6, 4), (8, 3)])
 def test_table_slot_sums_equal_brute_force_on_every_path(size: int, c: int) -> None:
-    """Any table of more than three slots, on batches below and above each path's bound
-    (leave-one-out products for equal halves, the sweep and the split in halves otherwise):
+    """Any table, on batches below and above each path's bound (up to three slots:
+    leave-one-out products against the re-laid table, the sweep, per-slot contractions;
+    more: leave-one-out products for equal halves, the sweep and the split in halves):
     entry (b, s, x) is the sum of the table over every assignment with slot s in state x,
     weighted by the other slots' lam, enumerated here assignment by assignment."""
     rng = np.random.default_rng(size * 10 + c)
     table = torch.from_numpy(rng.random((c,) * size))
-    bound = (HALVES_ENTRIES if size % 2 == 0 else SMALL_BATCH_ENTRIES) // table.numel()
-    for rows in (1, 2, bound, bound + 1):
+    if size <= TABLE_SLOTS:
+        bounds = (SMALL_TABLE_ENTRIES // table.numel(), SWEPT_ENTRIES // table.numel())
+    else:
+        bounds = ((HALVES_ENTRIES if size % 2 == 0 else SMALL_BATCH_ENTRIES) // table.numel(),)
+    states = torch.tensor(list(itertools.product(range(c), repeat=size)))  # every assignment [M, size]
+    for rows in (1, 2, *(r for bound in bounds for r in (bound, bound + 1))):
         lam = torch.from_numpy(rng.random((rows, size, c)))
         lam[0, 1] = torch.nn.functional.one_hot(torch.tensor(c - 1), c)  # a clamped slot: zeros in its lam
-        states = torch.tensor(list(itertools.product(range(c), repeat=size)))  # every assignment [M, size]
         weights = lam[:, torch.arange(size), states]  # [rows, M, size]: each slot's lam at each assignment
         expected = torch.zeros(rows, size, c, dtype=lam.dtype)
         for s in range(size):
             others = table.flatten() * weights[:, :, [t for t in range(size) if t != s]].prod(dim=2)  # [rows, M]
             expected[:, s].index_add_(1, states[:, s], others)
         torch.testing.assert_close(table_slot_sums(table, lam), expected)
+        if size <= TABLE_SLOTS:
+            torch.testing.assert_close(table_slot_sums(table, lam, slot_matrix(table)), expected)
 
 
 def test_tabulated_templates_give_the_slot_sums_of_their_spn() -> None:

@@ -34,6 +34,16 @@ batch is small: ``torch.einsum`` costs its setup per call. Measured (4 classes, 
 a three at 5 / 500 / 4,000 / 10,000 rows 0.12 / 0.22 / 1.01 / 2.34 ms swept against 0.30 /
 0.41 / 0.98 / 2.09 ms as einsums; a pair 0.02 / 0.04 / 0.27 / 0.62 ms against 0.07 / 0.16 /
 0.38 / 0.73 ms. Hence ``SWEPT_ENTRIES``, where the two cross for a three.
+
+Smaller batches of a pair or a three, the usual BP update on a growing map, take fewer
+operations still: each slot's leave-one-out product of its mates' ``lam`` (one or two
+gathers) times the table re-laid per slot (:func:`slot_matrix`), one matrix product for
+every slot. Measured (one thread, 2026-12-24): a three with 4 classes 0.008 / 0.014 / 0.027
+/ 0.073 ms at 1 / 90 / 300 / 1,000 rows against 0.028 / 0.036 / 0.054 / 0.12 ms swept, a pair
+0.005 / 0.006 / 0.017 ms at 1 / 90 / 1,000 rows against 0.010 / 0.013 / 0.036; its product is
+block-diagonal, |T| times the work it needs, so a three falls behind the sweep past about
+2^16 rows x entries (1.6 against 0.46 ms at 5,000 rows; with 10 classes 0.067 against 0.059
+at 90 rows): ``SMALL_TABLE_ENTRIES``.
 """
 
 from __future__ import annotations
@@ -41,7 +51,7 @@ from __future__ import annotations
 import functools
 import itertools
 import string
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -50,10 +60,11 @@ from torch import Tensor
 from topo_spn.spn.model import SPN, LogWeights
 
 TABLE_ENTRIES = 2**15  # a template is tabulated when its joint has at most this many states (memory)
-TABLE_SLOTS = 3  # a table of at most this many slots is swept, then contracted slot by slot ...
-SWEPT_ENTRIES = 2**18  # ... past this many rows x entries
+TABLE_SLOTS = 3  # a table of at most this many slots is read by leave-one-out products ...
+SMALL_TABLE_ENTRIES = 2**16  # ... up to this many rows x entries, then swept ...
+SWEPT_ENTRIES = 2**18  # ... then, past this many, contracted slot by slot
 SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond ...
-HALVES_ENTRIES = 2**20  # ... except that a table of two equal halves is read by leave-one-out products up to here
+HALVES_ENTRIES = 2**22  # ... except that a table of two equal halves is read by leave-one-out products up to here
 MPE_TABLE_ENTRIES = 2**20  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
@@ -70,6 +81,7 @@ class TemplateFactor:
     inverse_slot_marginals: Tensor  # 1 / q_{T,s}: BP divides its slot sums by them
     table: Tensor | None
     log_max_table: Tensor | None = None
+    slot_matrix: Tensor | None = None  # a table of at most TABLE_SLOTS slots re-laid for its slot sums (slot_matrix())
 
     @classmethod
     def of(cls, spn: SPN, weights: LogWeights | None = None, tabulate: bool | None = None) -> TemplateFactor:
@@ -88,7 +100,8 @@ class TemplateFactor:
         _, grad = spn.log_likelihood_and_grad(ones, weights)
         q = grad[0] / grad[0].sum(dim=1, keepdim=True)
         q = q.clamp_min(1e-30)
-        return cls(spn, weights, q.log(), 1 / q, table, log_max_table)
+        matrix = slot_matrix(table) if table is not None and size <= TABLE_SLOTS else None
+        return cls(spn, weights, q.log(), 1 / q, table, log_max_table, matrix)
 
     def slot_sums(self, lam: Tensor) -> Tensor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
@@ -97,19 +110,23 @@ class TemplateFactor:
         if self.table is None or lam.shape[1] == 1:
             log_value, grad = self.spn.log_likelihood_and_grad(lam, self.weights)  # grad of log S_T
             return grad * log_value.exp()[:, None, None]
-        return table_slot_sums(self.table, lam)
+        return table_slot_sums(self.table, lam, self.slot_matrix)
 
 
-def table_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+def table_slot_sums(table: Tensor, lam: Tensor, matrix: Tensor | None = None) -> Tensor:
     """Slot sums [B, |T|, C] (see :meth:`TemplateFactor.slot_sums`) of a joint ``table``
     [C] * |T| (|T| >= 2) under ``lam`` [B, |T|, C], by the cheapest contraction for the
-    table's slots and the batch (see the module docstring)."""
+    table's slots and the batch (see the module docstring). ``matrix``: the table's
+    :func:`slot_matrix` where already known (tables of at most ``TABLE_SLOTS`` slots)."""
     size = lam.shape[1]
     entries = lam.shape[0] * table.numel()
     if size > TABLE_SLOTS:
         if size % 2 == 0 and entries <= HALVES_ENTRIES:
             return _leave_one_out_slot_sums(table, lam)
         return _swept_slot_sums(table, lam) if entries <= SMALL_BATCH_ENTRIES else _split_slot_sums(table, lam)
+    if entries <= SMALL_TABLE_ENTRIES:
+        mates = _mates_product(lam.reshape(lam.shape[0], -1), _mate_indices(size, 1, table.shape[0]))
+        return (mates @ (slot_matrix(table) if matrix is None else matrix)).view(lam.shape)
     if entries <= SWEPT_ENTRIES:
         return _swept_slot_sums(table, lam)
     letters = string.ascii_letters[:size]
@@ -120,6 +137,60 @@ def table_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
         spec = f"{letters}," + ",".join(f"z{letters[t]}" for t in others) + f"->z{letters[s]}"
         sums.append(torch.einsum(spec, table, *(operands[t] for t in others)))
     return torch.stack(sums, dim=1)
+
+
+def slot_matrix(table: Tensor) -> Tensor:
+    """[|T| * C^(|T|-1), |T| * C] the joint ``table`` [C] * |T| re-laid so that the slot
+    sums of a small table are one matrix product: block s holds the table with slot s's
+    state as the column and its mates' states (first slowest) as the row, so that the
+    leave-one-out products of slot s's mates (:func:`_mate_indices`) times block s are its
+    sums. Block-diagonal, so |T| times the work it needs; on the batches it serves
+    (``SMALL_TABLE_ENTRIES``) one product's setup still costs more than that."""
+    size, c = table.dim(), table.shape[0]
+    rows, columns, entries = _slot_matrix_plan(size, c)
+    matrix = table.new_zeros(size * c ** (size - 1), size * c)
+    matrix[rows, columns] = table.reshape(-1)[entries]
+    return matrix
+
+
+@functools.lru_cache(maxsize=16)
+def _slot_matrix_plan(size: int, c: int) -> tuple[Tensor, Tensor, Tensor]:
+    """For :func:`slot_matrix`: the row, the column and the table entry of each of its
+    non-zeros."""
+    rows, columns, entries = [], [], []
+    for s in range(size):
+        for row, mates in enumerate(itertools.product(range(c), repeat=size - 1)):
+            for x in range(c):
+                rows.append(s * c ** (size - 1) + row)
+                columns.append(s * c + x)
+                entries.append(_entry_index((*mates[:s], x, *mates[s:]), c))
+    return torch.tensor(rows), torch.tensor(columns), torch.tensor(entries)
+
+
+@functools.lru_cache(maxsize=16)
+def _mate_indices(group_size: int, groups: int, c: int) -> tuple[Tensor, ...]:
+    """Over a row's flat ``lam`` [groups * group_size * C], for slots in ``groups`` groups
+    of ``group_size`` (a small table: one group; a table of two halves: two): per mate j,
+    the index of the j-th other slot of the same group's state, at every entry of every
+    slot's leave-one-out product [groups * group_size * C^(group_size - 1)] (slot-major,
+    the mates' states first-slowest)."""
+    mates: list[list[int]] = [[] for _ in range(group_size - 1)]
+    for group in range(groups):
+        for s in range(group_size):
+            others = [group * group_size + u for u in range(group_size) if u != s]
+            for states in itertools.product(range(c), repeat=group_size - 1):
+                for j, (u, state) in enumerate(zip(others, states)):
+                    mates[j].append(u * c + state)
+    return tuple(torch.tensor(m, dtype=torch.long) for m in mates)
+
+
+def _mates_product(flat: Tensor, mates: tuple[Tensor, ...]) -> Tensor:
+    """[B, slots * C^(mates)] each slot's leave-one-out product of its mates' ``lam``
+    (:func:`_mate_indices`) from the rows' flat ``lam`` [B, slots * C]."""
+    product = flat.index_select(1, mates[0])
+    for index in mates[1:]:
+        product = product * flat.index_select(1, index)
+    return product
 
 
 def table_value(table: Tensor, lam: Tensor) -> Tensor:
@@ -171,42 +242,65 @@ def _split_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
 def _leave_one_out_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C] for
     a table of two equal halves (|T| even, >= 4). As in :func:`_split_slot_sums`, each
-    half's outer product times the table gives each row a table over the other half; a
-    slot's sums are then that table times the product of its half's *other* slots, summed
-    by the slot's own state. Both halves go through each step together, and every step is
-    one operation on [B, 2, ...]: about 10 in all, where the split's per-row sweeps take
-    some 50 (six slots, 4 classes, one thread: 0.03 / 0.04 / 0.07 / 0.16 ms at 1 / 8 / 50 /
-    150 rows against 0.09 / 0.09 / 0.13 / 0.20 ms split, and the sweep's 0.07 / 0.10 / 0.29
-    / 0.75 ms). Its last product is |T| times wider than the split's table, so from about
-    ``HALVES_ENTRIES`` rows x entries on the split wins (the two even at 400-500 rows of six
-    slots, 3.5 against 0.82 ms at 1,000; even at 2^20 with 5 or 10 classes too)."""
+    half's outer product times the table gives each row a table over its other half; a
+    slot's sums are then that table, laid out with the slot's state slowest, times the
+    product of the slot's half-mates' ``lam`` (its leave-one-out product, which does not
+    depend on the slot's own state): one batched matrix-vector product for every slot of
+    every row. Each step is one operation for both halves and all slots: gathers of
+    ``lam`` for the leave-one-out products, one gather and product for the halves' outer
+    products, one batched product with the table (both halves), a gather that re-lays each
+    half's table per slot, and the final product, about 10 in all where the split's per-row
+    sweeps take some 50.
+
+    Measured (six slots, 4 classes, one thread, 2026-12-24, a slow hour): 0.027 / 0.058 /
+    0.086 / 0.12 / 0.28 ms at 1 / 50 / 100 / 150 / 400 rows, against 0.035 / 0.075 / 0.11 /
+    0.15 / 0.35 ms for the earlier leave-one-out form (a 0/1 matrix summing the slots'
+    entries, 24 times the work it needed) and 0.24 / 0.37 ms split at 200 / 400 rows.
+    It stays ahead of the split up to 2^23 rows x entries with 4 and 5 classes; a
+    four-slot table of 10 classes falls behind from about 2^20.5 (0.47 against 0.42 ms at
+    400 rows): hence ``HALVES_ENTRIES``."""
     batch, size, c = lam.shape
     half = size // 2
-    gather, select = _leave_one_out_plan(half, c, lam.dtype)
-    at = lam.reshape(batch, size * c).index_select(1, gather).view(batch, 2, half, c**half)  # each slot's lam at each entry of its half
-    slots = [at[:, :, t] for t in range(half)]
-    before, after = slots[:1], slots[-1:]  # products of the first / last t + 1 slots
-    for t in range(1, half - 1):
-        before.append(before[-1] * slots[t])
-        after.append(after[-1] * slots[half - 1 - t])
-    others = torch.stack([after[-1]] + [before[t - 1] * after[half - 2 - t] for t in range(1, half - 1)] + [before[-1]], dim=2)
-    outer = others[:, :, 0] * slots[0]  # [B, 2, C^half] each half's outer product
+    first_state, first_mates, by_slot = _leave_one_out_plan(half, c)
+    flat = lam.reshape(batch, size * c)
+    others = _mates_product(flat, _mate_indices(half, 2, c))  # [B, |T| * C^(half-1)]
+    outer = (flat.index_select(1, first_state) * others.index_select(1, first_mates)).view(batch, 2, c**half)
     between = table.reshape(c**half, c**half)
-    tables = torch.stack([outer[:, 1] @ between.T, outer[:, 0] @ between], dim=1)  # each half's table, the other half contracted
-    return ((tables[:, :, None] * others).view(batch, size * c**half) @ select).view(batch, size, c)
+    # outer's halves come second half first, so that half h's table is row h of the product
+    tables = torch.bmm(outer.transpose(0, 1), torch.stack([between.T, between]))  # [2, B, C^half]
+    per_slot = tables.transpose(0, 1).reshape(batch, 2 * c**half).index_select(1, by_slot)
+    width = c ** (half - 1)
+    return torch.bmm(per_slot.view(batch * size, c, width), others.view(batch * size, width, 1)).view(batch, size, c)
 
 
 @functools.lru_cache(maxsize=16)
-def _leave_one_out_plan(half: int, c: int, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
-    """For :func:`_leave_one_out_slot_sums`: the index [2 * half * C^half] into a row's flat
-    ``lam`` [|T| * C] of each slot's state at each entry of its half's table (first slot
-    slowest), and the [2 * half * C^half, |T| * C] 0/1 matrix that sums each slot's entries
-    by that state (the same index, as columns)."""
-    states = torch.tensor(list(itertools.product(range(c), repeat=half)), dtype=torch.long)  # [C^half, half]
-    gather = (torch.arange(2 * half).view(2, half, 1) * c + states.T[None]).flatten()
-    select = torch.zeros(gather.numel(), 2 * half * c, dtype=dtype)
-    select[torch.arange(gather.numel()), gather] = 1
-    return gather, select
+def _leave_one_out_plan(half: int, c: int) -> tuple[Tensor, Tensor, Tensor]:
+    """For :func:`_leave_one_out_slot_sums`: at each entry of each half's outer product
+    [2 * C^half] (the second half's first), the index of its first slot's state in a row's
+    flat ``lam`` [|T| * C] and of the entry of that slot's leave-one-out product
+    (:func:`_mate_indices`); and, into the halves' tables [2 * C^half], for every slot the
+    entries with the slot's state slowest and its mates' after it [|T| * C^half]."""
+    width = c ** (half - 1)
+    by_slot = []
+    for h in range(2):
+        for s in range(half):
+            for x in range(c):
+                for mates in itertools.product(range(c), repeat=half - 1):
+                    by_slot.append(h * c**half + _entry_index((*mates[:s], x, *mates[s:]), c))
+    first_state, first_mates = [], []
+    for h in (1, 0):
+        for entry in itertools.product(range(c), repeat=half):
+            first_state.append(h * half * c + entry[0])
+            first_mates.append(h * half * width + _entry_index(entry[1:], c))
+    return torch.tensor(first_state), torch.tensor(first_mates), torch.tensor(by_slot)
+
+
+def _entry_index(states: Sequence[int], c: int) -> int:
+    """The flat index of ``states`` in a table [C] * len(states), first slot slowest."""
+    index = 0
+    for state in states:
+        index = index * c + state
+    return index
 
 
 def _outer(lam: Tensor) -> Tensor:

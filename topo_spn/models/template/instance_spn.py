@@ -426,7 +426,7 @@ def _tabulated_values(g: _Group, evidence: Tensor, jacobian: bool) -> tuple[Tens
     scale = evidence.amax(dim=2, keepdim=True)  # > 0: no evidence row is all zero
     scaled = evidence / scale
     if jacobian:
-        sums = table_slot_sums(g.factor.table, scaled)
+        sums = table_slot_sums(g.factor.table, scaled, g.factor.slot_matrix)
         value = (scaled[:, 0] * sums[:, 0]).sum(dim=1)
         grad = sums / (value[:, None, None] * scale)
     else:  # the value alone: half the contraction

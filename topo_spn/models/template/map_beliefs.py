@@ -348,8 +348,9 @@ class MapBP:
                 self._recount(state, i, rows, (clamped, soft), fixed, skip_clamped)
             touched = torch.zeros(f.index.shape[0], dtype=torch.bool)
             touched[rows] = True
-            active.append(torch.nonzero(state.counted[i] & (~state.known[i] | touched))[:, 0])
-            state.known[i][active[-1]] = True  # the first update below computes them (a failed query drops the state)
+            first = torch.nonzero(state.counted[i] & (~state.known[i] | touched))[:, 0]
+            active.append((first, f.index.index_select(0, first).flatten()))
+            state.known[i][first] = True  # the first update below computes them (a failed query drops the state)
         total, log_mu = state.total, state.log_mu
         free = ~fixed
         again: list[Tensor] | None = None  # rows of the occurrences that can change again
@@ -357,13 +358,11 @@ class MapBP:
         while iterations < limit:
             stop_if_asked(should_stop)
             change = total if in_turn else torch.zeros_like(total)  # what the next template reads
-            moved = torch.zeros(n + 1, dtype=torch.bool)  # places whose incoming messages changed
+            moved_by = torch.zeros(n + 1, dtype=total.dtype)  # the largest change of a message each place received
             for i, f in enumerate(self._factors):
-                rows = active[i]  # indices, not masks: a mask over every occurrence costs a pass per use
+                rows, flat = active[i]  # indices, not masks: a mask over every occurrence costs a pass per use
                 if rows.numel() == 0:
                     continue
-                index = f.index.index_select(0, rows)
-                flat = index.flatten()
                 exponent = state.exponent[i].index_select(1, rows)[..., None, None]
                 old = log_mu[i].index_select(1, rows)
                 new = f.messages((total.index_select(1, flat) + log_lam.index_select(1, flat)).view(old.shape) - exponent * old, rows)
@@ -373,11 +372,13 @@ class MapBP:
                 step = new - old
                 log_mu[i].index_copy_(1, rows, new)
                 add_at(change, 1, flat, (exponent * step).flatten(1, 2))
-                moved[flat[(step.abs().amax(dim=3) >= s.tolerance).any(dim=0).flatten()]] = True  # slots whose message moved
+                size = step.abs().amax(dim=3)
+                # a scatter of the sizes, not a mask of the moved slots: 9 against 22 us per template
+                moved_by.scatter_reduce_(0, flat, (size if batch == 1 else size.amax(dim=0)).view(-1), "amax")
             if not in_turn:
                 total += change
             iterations += 1
-            moved &= free  # a clamped place's cavity, and so what it sends, never changes
+            moved = (moved_by >= s.tolerance) & free  # a clamped place's cavity, and so what it sends, never changes
             if not bool(moved.any()):
                 break
             # a factor none of whose places moved would send the same messages again
@@ -483,11 +484,14 @@ class MapBP:
         return state
 
 
-def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> Tensor:
+def _rows_touching(places: Tensor, index: Tensor, rows: Tensor) -> tuple[Tensor, Tensor]:
     """The occurrences among ``rows`` (ascending indices into ``index`` [n, |T|]) that hold
-    a place marked in ``places`` [N + 1], ascending (only those rows are looked at)."""
+    a place marked in ``places`` [N + 1], ascending (only those rows are looked at), and
+    their slots' places, flat: the next update's gather index, taken here at no extra cost."""
     listed = rows.numpy()
-    return torch.from_numpy(listed[any_marked(places.numpy(), np.take(index.numpy(), listed, axis=0))])
+    slots = np.take(index.numpy(), listed, axis=0)
+    hit = any_marked(places.numpy(), slots)
+    return torch.from_numpy(listed[hit]), torch.from_numpy(slots[hit].reshape(-1))
 
 
 def _clamped(lam: Tensor) -> Tensor:
