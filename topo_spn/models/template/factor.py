@@ -65,7 +65,7 @@ SMALL_TABLE_ENTRIES = 2**16  # ... up to this many rows x entries, then swept ..
 SWEPT_ENTRIES = 2**18  # ... then, past this many, contracted slot by slot
 SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond ...
 HALVES_ENTRIES = 2**22  # ... except that a table of two equal halves is read by leave-one-out products up to here
-MPE_TABLE_ENTRIES = 2**20  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
+MPE_TABLE_ENTRIES = 2**21  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
 @dataclass(frozen=True)
@@ -210,17 +210,26 @@ def table_mpe(log_max_table: Tensor, lam: Tensor) -> tuple[Tensor, Tensor]:
     places' states x alone, not on the sums' hidden variables y, so
     ``max_{x, y} P(x, y) prod_v lam_v(x_v) = max_x (max_y P(x, y)) prod_v lam_v(x_v)``: a
     maximum over the table plus each row's log-likelihoods, where the SPN's max-product pass
-    and decoding cost their many operations whatever the batch (six slots, 4 classes, one
-    thread: 0.19 against 2.0 ms on 2 rows, 0.81 / 1.21 / 2.05 against 1.05 / 1.43 / 2.18 ms
-    on 100 / 150 / 250 rows; the SPN is cheaper from about 256 rows, 2.7 against 3.6 ms on
-    400, hence ``MPE_TABLE_ENTRIES``; it was 2^18 until 2026-12-24, from an older measurement
-    of 100 rows). Ties go to the lowest assignment, first slot most significant."""
+    and decoding cost their many operations whatever the batch. Ties go to the lowest
+    assignment, first slot most significant.
+
+    The maximum is taken in two halves: for every state of the first half's slots the best
+    of the second half's (the table, as a matrix between the halves, plus the second half's
+    log-likelihoods), then the best of those plus the first half's. The same maximum and
+    ties, without summing every slot's log-likelihood into a [B, C^|T|] table first. Six
+    slots, 4 classes, one thread, in a slow hour (2026-12-24): 0.22 / 0.70 / 1.5 / 3.2 / 6.5 /
+    13 ms at 10 / 50 / 100 / 250 / 500 / 1,000 rows against 0.26 / 0.95 / 2.4 / 5.7 / 21 / 45
+    ms in one table (0.14 against 0.12 ms on one row). Against the default model's SPN pass
+    1.85 / 3.3 / 11 ms at 256 / 512 / 1,024 rows against 1.90 / 4.1 / 8.8 ms: hence
+    ``MPE_TABLE_ENTRIES`` (2^21; it was 2^20 for the one-table form, 2^18 before that)."""
     batch, size, c = lam.shape
+    half = size // 2
     log_lam = lam.log()
-    total = log_lam[:, 0]
-    for j in range(1, size):
-        total = (total[:, :, None] + log_lam[:, j, None, :]).reshape(batch, -1)
-    log_value, best = (total + log_max_table.reshape(1, -1)).max(dim=1)
+    first, second = _outer(log_lam[:, :half], torch.add), _outer(log_lam[:, half:], torch.add)
+    between = log_max_table.reshape(1, c**half, c ** (size - half))
+    inner, best_second = (between + second[:, None, :]).max(dim=2)  # [B, C^half]
+    log_value, best_first = (inner + first).max(dim=1)
+    best = best_first * c ** (size - half) + best_second.gather(1, best_first[:, None])[:, 0]
     powers = c ** torch.arange(size - 1, -1, -1, device=lam.device)
     return log_value, (best[:, None] // powers) % c
 
@@ -303,12 +312,13 @@ def _entry_index(states: Sequence[int], c: int) -> int:
     return index
 
 
-def _outer(lam: Tensor) -> Tensor:
-    """[B, C^k] the outer product of each row's ``lam`` [B, k, C], first slot slowest."""
+def _outer(lam: Tensor, combine: Callable[[Tensor, Tensor], Tensor] = torch.mul) -> Tensor:
+    """[B, C^k] the outer product of each row's ``lam`` [B, k, C], first slot slowest (with
+    ``combine=torch.add``: the outer sum, of log-likelihoods)."""
     batch, k, _ = lam.shape
     product = lam[:, 0]
     for j in range(1, k):
-        product = (product[:, :, None] * lam[:, j, None, :]).reshape(batch, -1)
+        product = combine(product[:, :, None], lam[:, j, None, :]).reshape(batch, -1)
     return product
 
 
