@@ -185,7 +185,7 @@ def _mate_indices(group_size: int, groups: int, c: int) -> tuple[Tensor, ...]:
 
 
 def _mates_product(flat: Tensor, mates: tuple[Tensor, ...]) -> Tensor:
-    """[B, slots * C^(mates)] each slot's leave-one-out product of its mates' ``lam``
+    """[B, slots * C^m] each slot's leave-one-out product of its m mates' ``lam``
     (:func:`_mate_indices`) from the rows' flat ``lam`` [B, slots * C]."""
     product = flat.index_select(1, mates[0])
     for index in mates[1:]:
