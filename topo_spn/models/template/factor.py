@@ -147,24 +147,24 @@ def slot_matrix(table: Tensor) -> Tensor:
     sums. Block-diagonal, so |T| times the work it needs; on the batches it serves
     (``SMALL_TABLE_ENTRIES``) one product's setup still costs more than that."""
     size, c = table.dim(), table.shape[0]
-    rows, columns, entries = _slot_matrix_plan(size, c)
+    layout = _slot_layout(size, c)  # [|T|, C, C^(|T|-1)]
+    slot, state, mates = torch.meshgrid(*(torch.arange(n) for n in layout.shape), indexing="ij")
     matrix = table.new_zeros(size * c ** (size - 1), size * c)
-    matrix[rows, columns] = table.reshape(-1)[entries]
+    matrix[slot * layout.shape[2] + mates, slot * c + state] = table.reshape(-1)[layout]
     return matrix
 
 
 @functools.lru_cache(maxsize=16)
-def _slot_matrix_plan(size: int, c: int) -> tuple[Tensor, Tensor, Tensor]:
-    """For :func:`slot_matrix`: the row, the column and the table entry of each of its
-    non-zeros."""
-    rows, columns, entries = [], [], []
-    for s in range(size):
-        for row, mates in enumerate(itertools.product(range(c), repeat=size - 1)):
-            for x in range(c):
-                rows.append(s * c ** (size - 1) + row)
-                columns.append(s * c + x)
-                entries.append(_entry_index((*mates[:s], x, *mates[s:]), c))
-    return torch.tensor(rows), torch.tensor(columns), torch.tensor(entries)
+def _slot_layout(size: int, c: int) -> Tensor:
+    """[|T|, C, C^(|T|-1)] the table [C] * |T| re-laid per slot: for slot s in state x, the
+    flat entries of every assignment of its mates (first slowest). Read by
+    :func:`slot_matrix` and by the halves' tables of :func:`_leave_one_out_slot_sums`."""
+    return torch.tensor(
+        [
+            [[_entry_index((*mates[:s], x, *mates[s:]), c) for mates in itertools.product(range(c), repeat=size - 1)] for x in range(c)]
+            for s in range(size)
+        ]
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -290,18 +290,14 @@ def _leave_one_out_plan(half: int, c: int) -> tuple[Tensor, Tensor, Tensor]:
     (:func:`_mate_indices`); and, into the halves' tables [2 * C^half], for every slot the
     entries with the slot's state slowest and its mates' after it [|T| * C^half]."""
     width = c ** (half - 1)
-    by_slot = []
-    for h in range(2):
-        for s in range(half):
-            for x in range(c):
-                for mates in itertools.product(range(c), repeat=half - 1):
-                    by_slot.append(h * c**half + _entry_index((*mates[:s], x, *mates[s:]), c))
+    layout = _slot_layout(half, c).flatten()
+    by_slot = torch.cat([layout, layout + c**half])  # the first half's table, then the second's
     first_state, first_mates = [], []
     for h in (1, 0):
         for entry in itertools.product(range(c), repeat=half):
             first_state.append(h * half * c + entry[0])
             first_mates.append(h * half * width + _entry_index(entry[1:], c))
-    return torch.tensor(first_state), torch.tensor(first_mates), torch.tensor(by_slot)
+    return torch.tensor(first_state), torch.tensor(first_mates), by_slot
 
 
 def _entry_index(states: Sequence[int], c: int) -> int:
