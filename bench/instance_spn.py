@@ -22,7 +22,10 @@ map grows by 1-3 places per update (``topo_spn.data.growing``, breadth-first fro
 place) and every revision is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
 BP started from its messages; medians over 30 updates near each size, split by how many
 places the update added, beside the incremental partitioning alone; once with observed
-categories, once with every visited place's evidence soft (a place classifier's).
+categories, once with every visited place's evidence soft (a place classifier's). After
+each answer the bench calls ``upkeep`` as the node does (a drifted map's fresh
+partitioning, off the answer's path) and reports how many updates had some and its median;
+the last column is the median ``infer`` over the same revisions with nobody calling it.
 
 Evidence is realistic: every place's true category observed except a random 20 % (as a
 robot's map with unvisited placeholders). Prints one table; GraphSPN (the thesis'
@@ -127,8 +130,9 @@ def _growing_rows(
     label: str,
     evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray],
 ) -> None:
-    print(f"\ngrowing map, K = {model.config.partitions}, {label}: infer per update (1-3 places added), median ms")
-    print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'partitions':>11s}")
+    print(f"\ngrowing map, K = {model.config.partitions}, {label}: infer per update (1-3 places added), median ms;")
+    print("upkeep after each answer (as the node does it): how many updates had some, its median ms, and without upkeep")
+    print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'partitions':>11s} {'upkeeps':>8s} {'ms':>6s} {'no upkeep':>10s}")
     for name, topo_map in maps:
         revisions = list(growing_revisions(topo_map, np.random.default_rng(3), first=len(topo_map) - 2 * updates))
         model.clear_cache()
@@ -136,11 +140,15 @@ def _growing_rows(
         partition_times = []
         templates = template_list(model.config.templates)
         parts = None
+        upkeeps = []
         for i, revision in enumerate(revisions[: updates + 4]):
             lam = evidence(revision, model.categories)
             start = time.perf_counter()
             model.infer(revision, evidence=lam)
             elapsed = (time.perf_counter() - start) * 1e3
+            start = time.perf_counter()
+            if model.upkeep() and i >= 3:
+                upkeeps.append((time.perf_counter() - start) * 1e3)
             arrays, graph = revision.arrays(), place_graph(revision)
             start = time.perf_counter()
             if parts is None:
@@ -155,8 +163,27 @@ def _growing_rows(
                 partition_times.append(partitioning)
         cells = [f"{statistics.median(by_added[a]):>7.1f}" if by_added.get(a) else f"{'-':>7s}" for a in (1, 2, 3)]
         every = [t for times in by_added.values() for t in times]
-        print(f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f} {statistics.median(partition_times):>11.1f}")
+        upkeep = f"{statistics.median(upkeeps):>6.1f}" if upkeeps else f"{'-':>6s}"
+        without = _median_without_upkeep(model, revisions[: updates + 4], evidence)
+        print(
+            f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f}"
+            f" {statistics.median(partition_times):>11.1f} {len(upkeeps):>8d} {upkeep} {without:>10.1f}"
+        )
         model.clear_cache()
+
+
+def _median_without_upkeep(model: TemplateModel, revisions: list[TopoMap], evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray]) -> float:
+    """Median ms of ``infer`` over the same revisions when nothing calls ``upkeep`` (each
+    drifted revision's successor then partitions afresh itself, with the same answers)."""
+    model.clear_cache()
+    times = []
+    for i, revision in enumerate(revisions):
+        lam = evidence(revision, model.categories)
+        start = time.perf_counter()
+        model.infer(revision, evidence=lam)
+        if i >= 3:
+            times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times)
 
 
 def main() -> int:

@@ -5,7 +5,10 @@ synthetic floors, publishes TopologicalMaps of ~150, ~1,000 and ~10,000 places f
 and measures the time from publishing a map to receiving its SemanticMap (matched by
 revision). Two paths per size: the same map republished under new revisions (structure
 cached), and a growing map, each publication 1-3 places larger than the last (what a
-robot's mapper sends; ``topo_spn.data.growing``), a fifth of its places unvisited.
+robot's mapper sends; ``topo_spn.data.growing``), a fifth of its places unvisited. Maps
+go out one at a time, each once the previous one is answered and at least ``--period``
+after it (default 0.1 s: a mapper maps every 0.5 m, 1-2 Hz), so the node's upkeep after an
+answer is done before the next map, as on a robot; ``--period 0`` sends them back to back.
 Prints median / p90 / min per size and path. Run: ``.venv/bin/python bench/ros_latency.py``.
 """
 
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 import time
 
@@ -48,12 +52,16 @@ def _growing(topo_map: TopoMap, runs: int) -> list[TopoMap]:
     return revisions
 
 
-def _measure(client: BenchClient, maps: list[TopoMap]) -> list[float]:
-    """Latencies (ms) of publishing ``maps`` in turn, each under a new revision."""
+def _measure(client: BenchClient, maps: list[TopoMap], period: float) -> list[float]:
+    """Latencies (ms) of publishing ``maps`` in turn, each under a new revision, once the
+    previous one is answered and at least ``period`` seconds after it was published."""
     latencies = []
+    sent = -math.inf
     for topo_map in maps:
         topo_map.revision = next(_revisions)
         msg = topo_map_to_msg(topo_map, client.node.get_clock().now().to_msg())
+        while time.perf_counter() < sent + period:
+            rclpy.spin_once(client.node, timeout_sec=0.001)
         sent = time.perf_counter()
         client.publisher.publish(msg)
         deadline = sent + 30
@@ -69,6 +77,10 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--partitions", type=int, default=40)
     parser.add_argument("--sizes", nargs="+", default=["~150", "~1000", "~10000"], help="which map sizes to run")
+    parser.add_argument(
+        "--period", type=float, default=0.1,
+        help="seconds from one publication to the next at least (a mapper maps every 0.5 m: 1-2 Hz; 0: back to back)",
+    )
     args = parser.parse_args()
     train, sized = _maps()
     sized = {label: topo_map for label, topo_map in sized.items() if label in args.sizes}
@@ -76,11 +88,14 @@ def main() -> int:
     try:
         with bench_client("ros_latency_bench") as client:
             client.wait_for_node()
-            print(f"spn_inference with K={args.partitions}; {args.runs} maps per size; latency publish -> SemanticMap received")
+            print(
+                f"spn_inference with K={args.partitions}; {args.runs} maps per size, one at least every {args.period:g} s;"
+                " latency publish -> SemanticMap received"
+            )
             for label, topo_map in sized.items():
                 growing = _growing(topo_map, args.runs + 3)
                 for path, maps in (("same map", [topo_map] * (args.runs + 3)), ("growing", growing)):
-                    values = sorted(_measure(client, maps)[3:])  # 3 to warm up
+                    values = sorted(_measure(client, maps, args.period)[3:])  # 3 to warm up
                     if not values:
                         print(f"{label:>6} places ({len(topo_map)}), {path}: no replies")
                         continue

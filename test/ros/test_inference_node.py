@@ -4,8 +4,11 @@ bursts, rejection of bad maps, and a missing model reported without dying."""
 from __future__ import annotations
 
 import array
+import contextlib
 import math
 import time
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,7 +29,7 @@ from topo_spn.graph.categories import load_category_set
 from topo_spn.graph.topo_map import Place, TopoMap, disjoint_union
 from topo_spn.models.template.config import TemplateConfig
 from topo_spn.models.template.model import TemplateModel
-from topo_spn.ros.conversions import topo_map_to_msg
+from topo_spn.ros.conversions import msg_to_topo_map, topo_map_to_msg
 from topo_spn.ros.qos import LATCHED
 from topo_spn.spn.learning import FitConfig
 
@@ -53,6 +56,22 @@ def _start_node(group, *params: str):
     for param in params:
         args += ["-p", param]
     return group.start_python(*args)
+
+
+@contextlib.contextmanager
+def _answering_node(ros_env, model_path) -> Iterator[tuple[Client, list, list, Any]]:
+    """The node (no markers) in its own process and a client collecting its SemanticMaps and
+    /diagnostics, with a latched TopologicalMap publisher."""
+    with process_group(ros_env) as group:
+        _start_node(group, f"model_path:={model_path}", "publish_markers:=false")
+        client = Client()
+        try:
+            answers = client.collect(SemanticMap, "/semantic_map", LATCHED)
+            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
+            publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
+            yield client, answers, diagnostics, publisher
+        finally:
+            client.close()
 
 
 def _publish_until_answered(client, publisher, msg, answers, timeout=30.0):
@@ -114,36 +133,28 @@ def test_beliefs_of_a_published_map(ros_env, model_path):
 
 def test_a_burst_is_coalesced_to_the_newest_map(ros_env, model_path, maps):
     big = disjoint_union(maps[4:9])
-    with process_group(ros_env) as group:
-        _start_node(group, f"model_path:={model_path}", "publish_markers:=false")
-        client = Client()
-        try:
-            answers = client.collect(SemanticMap, "/semantic_map", LATCHED)
-            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
-            publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
-            first = topo_map_to_msg(big)
-            first.revision = 1
-            _publish_until_answered(client, publisher, first, answers)
-            # 50 maps within 0.1 s, a robot's map growing by 1-3 places each time: every one
-            # changes the structure (a republished map would be answered from its cache), and
-            # they come faster than the node answers any update
-            growing = list(growing_revisions(big, np.random.default_rng(0), first=len(big) - 120))[-50:]
-            burst = []
-            for revision, topo_map in enumerate(growing, start=2):
-                msg = topo_map_to_msg(topo_map)
-                msg.revision = revision
-                burst.append(msg)
-            start = time.monotonic()
-            for msg in burst:
-                publisher.publish(msg)
-                client.executor.spin_once(timeout_sec=0.0)
-                time.sleep(max(0.0, start + 0.002 * (msg.revision - 1) - time.monotonic()))
-            client.spin_until(lambda: any(a.map_revision == 51 for a in answers), 60, "beliefs of the newest map")
-            client.spin_until(lambda: latest_stat(diagnostics, "maps_coalesced") > 0, 10, "diagnostics")
-            time.sleep(1.0)
-            client.executor.spin_once(timeout_sec=0.1)
-        finally:
-            client.close()
+    with _answering_node(ros_env, model_path) as (client, answers, diagnostics, publisher):
+        first = topo_map_to_msg(big)
+        first.revision = 1
+        _publish_until_answered(client, publisher, first, answers)
+        # 50 maps within 0.1 s, a robot's map growing by 1-3 places each time: every one
+        # changes the structure (a republished map would be answered from its cache), and
+        # they come faster than the node answers any update
+        growing = list(growing_revisions(big, np.random.default_rng(0), first=len(big) - 120))[-50:]
+        burst = []
+        for revision, topo_map in enumerate(growing, start=2):
+            msg = topo_map_to_msg(topo_map)
+            msg.revision = revision
+            burst.append(msg)
+        start = time.monotonic()
+        for msg in burst:
+            publisher.publish(msg)
+            client.executor.spin_once(timeout_sec=0.0)
+            time.sleep(max(0.0, start + 0.002 * (msg.revision - 1) - time.monotonic()))
+        client.spin_until(lambda: any(a.map_revision == 51 for a in answers), 60, "beliefs of the newest map")
+        client.spin_until(lambda: latest_stat(diagnostics, "maps_coalesced") > 0, 10, "diagnostics")
+        time.sleep(1.0)
+        client.executor.spin_once(timeout_sec=0.1)
     answered = {a.map_revision for a in answers} - {1}
     assert 51 in answered
     assert len(answered) < 25, f"{len(answered)} of 50 maps processed: stale maps were queued"
@@ -270,26 +281,42 @@ def test_a_slow_map_is_abandoned_for_the_newer_one(ros_env, model_path, maps):
     answered without waiting for them: the large one is abandoned (counted on
     /diagnostics), and the node goes on answering."""
     slow = disjoint_union([maps[4 + i % 5] for i in range(200)])  # 24,000 places: 1.4 s of partitioning (7,000: 0.3 s, done too soon)
-    with process_group(ros_env) as group:
-        _start_node(group, f"model_path:={model_path}", "publish_markers:=false")
-        client = Client()
-        try:
-            answers = client.collect(SemanticMap, "/semantic_map", LATCHED)
-            diagnostics = client.collect(DiagnosticArray, "/diagnostics", 10)
-            publisher = client.node.create_publisher(TopologicalMap, "/topo_map", LATCHED)
-            warm_up = topo_map_to_msg(maps[0])
-            warm_up.revision = 1
-            _publish_until_answered(client, publisher, warm_up, answers)
-            big, small = topo_map_to_msg(slow), topo_map_to_msg(maps[1])
-            big.revision, small.revision = 2, 3
-            publisher.publish(big)
-            deadline = time.monotonic() + 0.5  # delivered, and the worker well into it
-            while time.monotonic() < deadline:
-                client.executor.spin_once(timeout_sec=0.05)
-            publisher.publish(small)
-            client.spin_until(lambda: any(a.map_revision == 3 for a in answers), 60, "beliefs of the newer map")
-            client.spin_until(lambda: latest_stat(diagnostics, "maps_abandoned") >= 1, 10, "the abandoned map on /diagnostics")
-        finally:
-            client.close()
+    with _answering_node(ros_env, model_path) as (client, answers, diagnostics, publisher):
+        warm_up = topo_map_to_msg(maps[0])
+        warm_up.revision = 1
+        _publish_until_answered(client, publisher, warm_up, answers)
+        big, small = topo_map_to_msg(slow), topo_map_to_msg(maps[1])
+        big.revision, small.revision = 2, 3
+        publisher.publish(big)
+        deadline = time.monotonic() + 0.5  # delivered, and the worker well into it
+        while time.monotonic() < deadline:
+            client.executor.spin_once(timeout_sec=0.05)
+        publisher.publish(small)
+        client.spin_until(lambda: any(a.map_revision == 3 for a in answers), 60, "beliefs of the newer map")
+        client.spin_until(lambda: latest_stat(diagnostics, "maps_abandoned") >= 1, 10, "the abandoned map on /diagnostics")
     assert 2 not in {a.map_revision for a in answers}, "the superseded map was answered"
     assert len(next(a for a in answers if a.map_revision == 3).place_ids) == len(maps[1])
+
+
+def test_a_growing_map_is_answered_as_in_process_with_upkeep_between_maps(ros_env, model_path, maps):
+    """A robot's map growing by 1-3 places, each revision published once the previous one is
+    answered: the node's beliefs are those of ``TemplateModel.infer`` over the same sequence
+    in this process (where nothing calls ``upkeep``), and /diagnostics count the upkeeps
+    the node did after publishing (drifted maps partitioned afresh for their next revision)."""
+    floor = maps[5]
+    revisions = list(growing_revisions(floor, np.random.default_rng(1), first=len(floor) // 2))
+    msgs = []
+    for revision, topo_map in enumerate(revisions, start=1):
+        msg = topo_map_to_msg(topo_map)
+        msg.revision = revision
+        msgs.append(msg)
+    with _answering_node(ros_env, model_path) as (client, answers, diagnostics, publisher):
+        received = [_publish_until_answered(client, publisher, msg, answers) for msg in msgs]
+        client.spin_until(lambda: latest_stat(diagnostics, "upkeeps") >= 1, 10, "upkeeps on /diagnostics")
+    model = TemplateModel.load(model_path)
+    for msg, answer in zip(msgs, received):
+        expected = model.infer(msg_to_topo_map(msg), partitions=40, seed=0)
+        beliefs = semantic_map_from_msg(answer)
+        assert beliefs.place_ids.tolist() == expected.place_ids.tolist()
+        np.testing.assert_allclose(beliefs.probabilities, expected.marginals, atol=1e-6)
+        assert list(beliefs.most_likely) == expected.most_likely()

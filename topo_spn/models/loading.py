@@ -65,6 +65,11 @@ class InferenceModel(Protocol):
         A map of another category set than :attr:`categories` raises
         :class:`~topo_spn.models.map_evidence.CategoryMismatchError` (the node refuses it with that message)."""
 
+    def upkeep(self) -> bool:
+        """Work that can wait until the last map has been answered (the node does it after
+        publishing); True if there was any. Never changes what later maps are answered
+        (a method that defers nothing returns False)."""
+
 
 LoadedModel = InferenceModel  # the name the inference node imports
 
@@ -86,6 +91,9 @@ class TrainedModelAdapter:
     @property
     def categories(self) -> tuple[str, ...]:
         return tuple(self.model.categories)
+
+    def upkeep(self) -> bool:
+        return False
 
 
 def load_model(path: Path, method: str) -> InferenceModel:

@@ -9,7 +9,9 @@ newest map, so stale maps are skipped, never queued; with ``abandon_superseded``
 default) it also stops working on a map as soon as a newer one is waiting, so that a slow map
 (a large one, or one partitioned afresh) does not delay the newest. It never abandons two
 maps in a row: a robot that publishes faster than its map is answered still gets every other
-answer.
+answer. After publishing, the worker does the model's deferred work
+(``upkeep``: a growing map whose repairs drifted is partitioned afresh for its next
+revision), off the path from map to beliefs.
 
 A model file that is missing or incompatible at start-up is reported once, clearly, and the
 node keeps running without publishing beliefs (diagnostics say why) until ``model_path`` is
@@ -113,7 +115,7 @@ class SpnInferenceNode(ManagedNode):
         self._worker_stop = threading.Event()
         self._abandoned_last = False  # the previous map's work was abandoned: finish this one
         self.stats = {
-            "maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_abandoned": 0, "maps_rejected": 0, "callback_errors": 0,
+            "maps_received": 0, "maps_processed": 0, "maps_coalesced": 0, "maps_abandoned": 0, "maps_rejected": 0, "callback_errors": 0, "upkeeps": 0,
         }
         self.last_inference_ms = float("nan")
         self.last_map_size = 0
@@ -314,6 +316,14 @@ class SpnInferenceNode(ManagedNode):
         if self.params["publish_markers"]:
             confidence = result.marginals.max(axis=1)
             self.marker_pub.publish(map_markers(topo_map, msg.header.stamp, msg.header.frame_id or "map", result.mpe, confidence))
+        self._upkeep(model)
+
+    def _upkeep(self, model: LoadedModel) -> None:
+        """The model's deferred work (a fresh partitioning of a drifted map), after the
+        beliefs are out: off the path from map to beliefs."""
+        with self._inference_lock:
+            if model.upkeep():
+                self.stats["upkeeps"] += 1
 
     def _newer_map_waiting(self) -> bool:
         """Whether a map newer than the one being answered has arrived (a plain read: the

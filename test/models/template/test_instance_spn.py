@@ -205,25 +205,32 @@ def test_regions_multiply_independent_mixtures(setup) -> None:
         InstanceSPN(parts, spns, regions=np.arange(graph.num_places))
 
 
-def test_warm_answers_with_pattern_memos_equal_cold_answers(setup) -> None:
+@pytest.mark.parametrize("tabulated", [False, True], ids=["SPN passes", "joint tables"])
+def test_warm_answers_with_pattern_memos_equal_cold_answers(setup, tabulated: bool) -> None:
     """A sequence of one-row queries, each changing a few places (observed, unknown, soft),
-    answered warm (re-using unchanged occurrences) with pattern memos, gives what a fresh
-    instance without either gives; soft patterns are never remembered."""
+    answered warm (re-using unchanged occurrences) with pattern memos, some without
+    gradients, gives what a fresh instance without either gives (the log-likelihood and
+    MPE always; marginals and ratios when asked for gradients, also right after queries
+    without them, NaN otherwise); soft patterns are never remembered."""
     graph, parts, spns, _, _, _ = setup
     memos = {name: PatternMemo(C) for name in spns}
-    warm = InstanceSPN(parts, spns, regions=graph.components(), memos=memos)
+    factors = {name: TemplateFactor.of(spn) for name, spn in spns.items()} if tabulated else None
+    warm = InstanceSPN(parts, spns, regions=graph.components(), memos=memos, factors=factors)
     cold = InstanceSPN(parts, spns, regions=graph.components())
     rng = np.random.default_rng(5)
     lam = torch.ones(1, graph.num_places, C, dtype=torch.float64)
-    for step in range(12):
+    for step, gradients in enumerate([True, False, False, True, False, True, True, False, True, False, False, True]):
         for v in rng.choice(graph.num_places, size=2, replace=False):
             kind = rng.integers(3)
             lam[0, v] = 1.0 if kind == 0 else (torch.nn.functional.one_hot(torch.tensor(int(rng.integers(C))), C).double() if kind == 1 else torch.from_numpy(rng.random(C) + 0.1))
-        query, mpe = warm.answer(lam, warm=True)
+        query, mpe = warm.answer(lam, warm=True, gradients=gradients)
         expected_query, expected_mpe = cold.answer(lam)
         torch.testing.assert_close(query.log_likelihood, expected_query.log_likelihood, atol=1e-9, rtol=0)
-        torch.testing.assert_close(query.marginals, expected_query.marginals, atol=1e-9, rtol=0)
-        torch.testing.assert_close(query.log_loo_ratio, expected_query.log_loo_ratio, atol=1e-9, rtol=0)
+        if gradients:
+            torch.testing.assert_close(query.marginals, expected_query.marginals, atol=1e-9, rtol=0)
+            torch.testing.assert_close(query.log_loo_ratio, expected_query.log_loo_ratio, atol=1e-9, rtol=0)
+        else:
+            assert bool(query.marginals.isnan().all()) and bool(query.log_loo_ratio.isnan().all())
         assert torch.equal(mpe.assignment, expected_mpe.assignment), f"step {step}"
         torch.testing.assert_close(mpe.log_value, expected_mpe.log_value, atol=1e-9, rtol=0)
     remembered = [memo for memo in memos.values() if memo.answers is not None]

@@ -18,7 +18,7 @@ from topo_spn.models.template.factor import (
     SWEPT_ENTRIES,
     TABLE_SLOTS,
     TemplateFactor,
-    slot_matrix,
+    prepared_table,
     table_mpe,
     table_slot_sums,
 )
@@ -269,8 +269,8 @@ def test_table_slot_sums_equal_brute_force_on_every_path(size: int, c: int) -> N
             others = table.flatten() * weights[:, :, [t for t in range(size) if t != s]].prod(dim=2)  # [rows, M]
             expected[:, s].index_add_(1, states[:, s], others)
         torch.testing.assert_close(table_slot_sums(table, lam), expected)
-        if size <= TABLE_SLOTS:
-            torch.testing.assert_close(table_slot_sums(table, lam, slot_matrix(table)), expected)
+        if (prepared := prepared_table(table)) is not None:
+            torch.testing.assert_close(table_slot_sums(table, lam, prepared), expected)
 
 
 def test_tabulated_templates_give_the_slot_sums_of_their_spn() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -14,6 +15,7 @@ from fixtures.example_map import example_map
 from topo_spn.data.growing import growing_revisions
 from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
+from topo_spn.graph.partition import partition_graph
 from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import labels, map_evidence
@@ -295,15 +297,21 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
     covers), its instance SPN (re-using the previous revision's answers for the occurrences
     it kept) gives what one built from scratch over the same partitions gives (1e-5:
     log-likelihood, per-place novelty, MPE), and BP started from the previous revision's messages agrees with a cold
-    start over the same partitions (to about BP's tolerance)."""
+    start over the same partitions (to about BP's tolerance). Every third revision has only
+    soft evidence (answered without gradients); the next one's marginals from the instance
+    SPN and its ratios are still exact."""
     model.clear_cache()
     floor = floors[4]
     revisions = list(growing_revisions(floor, np.random.default_rng(2), first=len(floor) - 12))
     assert len(revisions) >= 4 and len(revisions[-1]) == len(floor)
     compared = 0
-    for revision in revisions:
+    for i, revision in enumerate(revisions):
         lam = model.evidence(revision)
         lam[np.random.default_rng(revision.revision).random(len(revision)) < 0.4] = 1.0  # unknown places
+        if i % 3 == 1:
+            lam = np.where(lam.sum(axis=1, keepdims=True) == 1, 0.1 + 0.8 * lam, lam)  # a classifier's likelihoods
+        if i % 3 == 2:  # first asked for the instance SPN's own marginals: every gradient, right after none
+            own = model.infer(revision, evidence=lam, mixing="posterior")
         result = model.infer(revision, evidence=lam)
         structure = model._structure(revision, None, 0)
         structure.partitions.check_exact_cover()
@@ -313,6 +321,9 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
         expected, expected_mpe = scratch.answer(lam_t)
         assert result.log_likelihood == pytest.approx(float(expected.log_likelihood[0]), abs=1e-5)
         observed = ~np.isnan(result.place_novelty)
+        assert observed.any() == (i % 3 != 1)
+        if i % 3 == 2:
+            np.testing.assert_allclose(own.marginals, expected.marginals[0].double().numpy(), atol=1e-5)
         np.testing.assert_allclose(result.place_novelty[observed], expected.log_loo_ratio[0].double().numpy()[observed], atol=1e-5)
         np.testing.assert_array_equal(result.mpe, expected_mpe.assignment[0].numpy())
         cold = MapBP(structure.partitions, structure.edges, model._factors, model.config.bp).beliefs(lam_t)
@@ -391,20 +402,54 @@ def test_warm_bp_recomputes_only_what_the_evidence_change_touches(model, floors)
     assert warm.iterations <= cold.iterations
 
 
-def test_a_map_grown_by_many_repairs_is_partitioned_afresh_once_its_packing_drifts(model, floors) -> None:
+def test_a_map_grown_by_many_repairs_is_repaired_from_a_fresh_partitioning_once_its_packing_drifts(model, floors) -> None:
     """Local repairs pack worse than Algorithm 1 on the whole map; once the occurrences per
     place exceed the last full partitioning's by PACKING_DRIFT, the next revision is
-    partitioned afresh."""
+    repaired from a fresh partitioning of the drifted one's map (which takes its place in
+    the cache), the one a map seen for the first time gets."""
     model.clear_cache()
-    fresh_starts, previous_ratio = 0, 1.0
+    fresh_starts, drifted = 0, None
+    templates = template_list(model.config.templates)
     for i, revision in enumerate(growing_revisions(floors[4], np.random.default_rng(4), first=15)):
         model.infer(revision)
-        structure = model._structure(revision, None, 0)
-        if previous_ratio > 1 + PACKING_DRIFT:
-            assert structure.updates == 0, f"revision {i}: drifted by {previous_ratio - 1:.3f} and still repaired"
-        fresh_starts += i > 0 and structure.updates == 0
-        previous_ratio = structure.density / structure.baseline
+        structure = model._cache[next(reversed(model._cache))]
+        if drifted is not None and structure.updates == 0:  # a change too large for a repair: partitioned afresh itself
+            assert model._cache[drifted.key] is drifted
+        elif drifted is not None:
+            assert structure.updates == 1, f"revision {i}: its predecessor drifted and it was not repaired from a fresh partitioning"
+            refreshed = model._cache[drifted.key]
+            assert refreshed is not drifted and refreshed.updates == 0 and refreshed.baseline == refreshed.density
+            expected = partition_graph(place_graph(drifted_map), templates, 8, np.random.default_rng(0), 8)
+            for mine, theirs in zip(refreshed.partitions.occurrences, expected.occurrences):
+                np.testing.assert_array_equal(mine.places, theirs.places)
+            fresh_starts += 1
+        drifted, drifted_map = (structure, revision) if structure.density > structure.baseline * (1 + PACKING_DRIFT) else (None, None)
     assert fresh_starts >= 2
+
+
+def test_upkeep_between_maps_does_the_next_revisions_fresh_partitioning_with_the_same_answers(model, floors) -> None:
+    """``upkeep`` after each answer does a drifted map's fresh partitioning (and replays its
+    evidence there) before the next revision arrives; a model never asked to do it does the
+    same work in the next ``infer``. Both give identical answers, every revision; upkeep
+    has nothing to do on a map that did not drift."""
+    deferred, inline = copy.deepcopy(model), copy.deepcopy(model)
+    deferred.clear_cache(), inline.clear_cache()
+    assert not deferred.upkeep()  # nothing cached: nothing to do
+    revisions = list(growing_revisions(floors[4], np.random.default_rng(4), first=15))
+    worked = 0
+    for revision in revisions:
+        lam = deferred.evidence(revision)
+        visited = ~np.all(lam == 1.0, axis=1)
+        lam[visited] = np.maximum(lam[visited], np.random.default_rng(revision.revision).uniform(0.05, 0.5, (int(visited.sum()), lam.shape[1])))
+        a, b = deferred.infer(revision, evidence=lam), inline.infer(revision, evidence=lam)
+        np.testing.assert_array_equal(a.marginals, b.marginals)
+        np.testing.assert_array_equal(a.mpe, b.mpe)
+        assert a.log_likelihood == b.log_likelihood and a.per_place_log_likelihood == b.per_place_log_likelihood
+        latest = deferred._cache[next(reversed(deferred._cache))]
+        assert deferred.upkeep() == latest.due_for_refresh
+        worked += latest.due_for_refresh
+        assert not deferred._cache[latest.key].due_for_refresh and not deferred.upkeep()
+    assert worked >= 2
 
 
 def test_novelty_ranks_the_observed_categories_and_marginalises_soft_evidence(model, floors) -> None:

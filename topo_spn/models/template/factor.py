@@ -64,7 +64,7 @@ TABLE_SLOTS = 3  # a table of at most this many slots is read by leave-one-out p
 SMALL_TABLE_ENTRIES = 2**16  # ... up to this many rows x entries, then swept ...
 SWEPT_ENTRIES = 2**18  # ... then, past this many, contracted slot by slot
 SMALL_BATCH_ENTRIES = 2**15  # a larger table is swept up to this many rows x entries, split in halves beyond ...
-HALVES_ENTRIES = 2**22  # ... except that a table of two equal halves is read by leave-one-out products up to here
+HALVES_ENTRIES = 2**21  # ... except that a table of two equal halves is read by leave-one-out products up to here
 MPE_TABLE_ENTRIES = 2**21  # the MPE of up to this many rows x entries is read from the log max table (table_mpe)
 
 
@@ -81,7 +81,7 @@ class TemplateFactor:
     inverse_slot_marginals: Tensor  # 1 / q_{T,s}: BP divides its slot sums by them
     table: Tensor | None
     log_max_table: Tensor | None = None
-    slot_matrix: Tensor | None = None  # a table of at most TABLE_SLOTS slots re-laid for its slot sums (slot_matrix())
+    prepared: Tensor | None = None  # the table laid out for its slot sums, where its path has such a form (prepared_table())
 
     @classmethod
     def of(cls, spn: SPN, weights: LogWeights | None = None, tabulate: bool | None = None) -> TemplateFactor:
@@ -100,8 +100,8 @@ class TemplateFactor:
         _, grad = spn.log_likelihood_and_grad(ones, weights)
         q = grad[0] / grad[0].sum(dim=1, keepdim=True)
         q = q.clamp_min(1e-30)
-        matrix = slot_matrix(table) if table is not None and size <= TABLE_SLOTS else None
-        return cls(spn, weights, q.log(), 1 / q, table, log_max_table, matrix)
+        prepared = prepared_table(table) if table is not None else None
+        return cls(spn, weights, q.log(), 1 / q, table, log_max_table, prepared)
 
     def slot_sums(self, lam: Tensor) -> Tensor:
         """``dS_T/dlam`` [B, |T|, C] for evidence ``lam`` [B, |T|, C]: entry (b, s, c) sums the
@@ -110,23 +110,23 @@ class TemplateFactor:
         if self.table is None or lam.shape[1] == 1:
             log_value, grad = self.spn.log_likelihood_and_grad(lam, self.weights)  # grad of log S_T
             return grad * log_value.exp()[:, None, None]
-        return table_slot_sums(self.table, lam, self.slot_matrix)
+        return table_slot_sums(self.table, lam, self.prepared)
 
 
-def table_slot_sums(table: Tensor, lam: Tensor, matrix: Tensor | None = None) -> Tensor:
+def table_slot_sums(table: Tensor, lam: Tensor, prepared: Tensor | None = None) -> Tensor:
     """Slot sums [B, |T|, C] (see :meth:`TemplateFactor.slot_sums`) of a joint ``table``
     [C] * |T| (|T| >= 2) under ``lam`` [B, |T|, C], by the cheapest contraction for the
-    table's slots and the batch (see the module docstring). ``matrix``: the table's
-    :func:`slot_matrix` where already known (tables of at most ``TABLE_SLOTS`` slots)."""
+    table's slots and the batch (see the module docstring). ``prepared``: the table's
+    :func:`prepared_table` where already known."""
     size = lam.shape[1]
     entries = lam.shape[0] * table.numel()
     if size > TABLE_SLOTS:
         if size % 2 == 0 and entries <= HALVES_ENTRIES:
-            return _leave_one_out_slot_sums(table, lam)
+            return _leave_one_out_slot_sums(table, lam, prepared)
         return _swept_slot_sums(table, lam) if entries <= SMALL_BATCH_ENTRIES else _split_slot_sums(table, lam)
     if entries <= SMALL_TABLE_ENTRIES:
         mates = _mates_product(lam.reshape(lam.shape[0], -1), _mate_indices(size, 1, table.shape[0]))
-        return (mates @ (slot_matrix(table) if matrix is None else matrix)).view(lam.shape)
+        return (mates @ (slot_matrix(table) if prepared is None else prepared)).view(lam.shape)
     if entries <= SWEPT_ENTRIES:
         return _swept_slot_sums(table, lam)
     letters = string.ascii_letters[:size]
@@ -137,6 +137,17 @@ def table_slot_sums(table: Tensor, lam: Tensor, matrix: Tensor | None = None) ->
         spec = f"{letters}," + ",".join(f"z{letters[t]}" for t in others) + f"->z{letters[s]}"
         sums.append(torch.einsum(spec, table, *(operands[t] for t in others)))
     return torch.stack(sums, dim=1)
+
+
+def prepared_table(table: Tensor) -> Tensor | None:
+    """What the slot sums of ``table`` multiply by on their usual path, computed once per
+    factor: a table of at most ``TABLE_SLOTS`` slots re-laid per slot (:func:`slot_matrix`),
+    one of two equal halves as the matrices between them (:func:`halves_matrices`); None
+    for the others."""
+    size = table.dim()
+    if size <= TABLE_SLOTS:
+        return slot_matrix(table)
+    return halves_matrices(table) if size % 2 == 0 else None
 
 
 def slot_matrix(table: Tensor) -> Tensor:
@@ -248,38 +259,53 @@ def _split_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
     )
 
 
-def _leave_one_out_slot_sums(table: Tensor, lam: Tensor) -> Tensor:
+def _leave_one_out_slot_sums(table: Tensor, lam: Tensor, between: Tensor | None = None) -> Tensor:
     """Slot sums [B, |T|, C] of the joint ``table`` [C] * |T| under ``lam`` [B, |T|, C] for
     a table of two equal halves (|T| even, >= 4). As in :func:`_split_slot_sums`, each
     half's outer product times the table gives each row a table over its other half; a
     slot's sums are then that table, laid out with the slot's state slowest, times the
     product of the slot's half-mates' ``lam`` (its leave-one-out product, which does not
-    depend on the slot's own state): one batched matrix-vector product for every slot of
-    every row. Each step is one operation for both halves and all slots: gathers of
-    ``lam`` for the leave-one-out products, one gather and product for the halves' outer
-    products, one batched product with the table (both halves), a gather that re-lays each
-    half's table per slot, and the final product, about 10 in all where the split's per-row
-    sweeps take some 50.
+    depend on the slot's own state). Each step is one operation for both halves and all
+    slots: gathers of ``lam`` for the leave-one-out products, one gather and product for
+    the halves' outer products, one batched product with the table (both halves), a gather
+    that re-lays each half's table per slot, and a product summed over the mates, about 10
+    in all where the split's per-row sweeps take some 50. ``between``: the table as the
+    matrices between the halves (:func:`halves_matrices`), where already known.
 
-    Measured (six slots, 4 classes, one thread, 2026-12-24, a slow hour): 0.027 / 0.058 /
-    0.086 / 0.12 / 0.28 ms at 1 / 50 / 100 / 150 / 400 rows, against 0.035 / 0.075 / 0.11 /
-    0.15 / 0.35 ms for the earlier leave-one-out form (a 0/1 matrix summing the slots'
-    entries, 24 times the work it needed) and 0.24 / 0.37 ms split at 200 / 400 rows.
-    It stays ahead of the split up to 2^23 rows x entries with 4 and 5 classes; a
-    four-slot table of 10 classes falls behind from about 2^20.5 (0.47 against 0.42 ms at
-    400 rows): hence ``HALVES_ENTRIES``."""
+    The batch runs along the last dimension throughout ([entries, B], ``lam`` transposed
+    once): every gather then copies whole rows of B numbers, and the last step is an
+    elementwise product and a sum instead of B x |T| tiny matrix products. Measured (one
+    thread, 2026-12-24, best of three medians): six slots with 4 classes 45 / 63 / 86 / 170
+    / 209 us at 50 / 100 / 150 / 400 / 512 rows against 55 / 84 / 117 / 261 / 325 us with the
+    batch first (the form before), 0.64-0.81 of its time; likewise 0.66-0.74 with 5 or 10
+    classes, 0.58-0.84 for four slots with 4 classes, 0.65 for eight slots with 3. On 1-10
+    rows it is 5-18 us slower (1.15-1.56 times): BP's batches here are rarely that small.
+    Past 2^21 rows x entries the temporaries of either form get slow to allocate (page
+    faults: 1.7-2.9 ms at 768-1,024 rows of 4^6 entries against 0.60-0.77 ms split in
+    halves, which needs fewer of them): hence ``HALVES_ENTRIES``."""
     batch, size, c = lam.shape
     half = size // 2
     first_state, first_mates, by_slot = _leave_one_out_plan(half, c)
-    flat = lam.reshape(batch, size * c)
-    others = _mates_product(flat, _mate_indices(half, 2, c))  # [B, |T| * C^(half-1)]
-    outer = (flat.index_select(1, first_state) * others.index_select(1, first_mates)).view(batch, 2, c**half)
-    between = table.reshape(c**half, c**half)
-    # outer's halves come second half first, so that half h's table is row h of the product
-    tables = torch.bmm(outer.transpose(0, 1), torch.stack([between.T, between]))  # [2, B, C^half]
-    per_slot = tables.transpose(0, 1).reshape(batch, 2 * c**half).index_select(1, by_slot)
     width = c ** (half - 1)
-    return torch.bmm(per_slot.view(batch * size, c, width), others.view(batch * size, width, 1)).view(batch, size, c)
+    flat = lam.reshape(batch, size * c).T.contiguous()  # [|T| * C, B]
+    mates = _mate_indices(half, 2, c)
+    others = flat.index_select(0, mates[0])
+    for index in mates[1:]:
+        others = others * flat.index_select(0, index)  # [|T| * C^(half-1), B]
+    outer = (flat.index_select(0, first_state) * others.index_select(0, first_mates)).view(2, c**half, batch)
+    # outer's halves come second half first, so that half h's table is row h of the product
+    tables = torch.bmm(halves_matrices(table) if between is None else between, outer).view(2 * c**half, batch)
+    per_slot = tables.index_select(0, by_slot).view(size, c, width, batch)
+    return (per_slot * others.view(size, 1, width, batch)).sum(dim=2).permute(2, 0, 1).contiguous()
+
+
+def halves_matrices(table: Tensor) -> Tensor:
+    """[2, C^h, C^h] a table of two equal halves of h slots as the matrix from the second
+    half's states to the first's, and its transpose: what :func:`_leave_one_out_slot_sums`
+    multiplies the halves' outer products by (precomputed once per factor)."""
+    c, half = table.shape[0], table.dim() // 2
+    between = table.reshape(c**half, c**half)
+    return torch.stack([between, between.T]).contiguous()
 
 
 @functools.lru_cache(maxsize=16)

@@ -237,25 +237,41 @@ class InstanceSPN:
         padded = self._padded(lam)
         codes = _place_codes(padded)
         answers = [_evaluate(g, padded, codes, g.index, mpe=False) for g in self._groups]
-        return self._query(lam, answers, self._jacobian_table(answers, lam.shape[0]), mixing)
+        return self._query(lam, answers, self._jacobian_table(answers, lam), mixing)
 
     @torch.inference_mode()  # its memory is written in place: always in inference mode (see TemplateModel.infer)
-    def answer(self, lam: Tensor, mixing: Mixing = "posterior", warm: bool = False) -> tuple[InstanceQuery, InstanceMPE]:
+    def answer(
+        self, lam: Tensor, mixing: Mixing = "posterior", warm: bool = False, gradients: bool = True
+    ) -> tuple[InstanceQuery, InstanceMPE]:
         """:meth:`query` and :meth:`mpe` together, sharing the pattern search.
 
         ``warm`` (one batch row): re-use the previous one-row answer's per-occurrence values
         (of this instance, or of the previous revision's, see :meth:`inherit`) for every
         occurrence whose places kept their evidence, and evaluate the template SPNs only on
-        the others. The answers are the same as a cold query's."""
+        the others. The answers are the same as a cold query's.
+
+        ``gradients=False``: the log-likelihood and the MPE only (the query's marginals and
+        leave-one-out ratios are NaN), at about half the template SPNs' work per occurrence.
+        What map-wide beliefs need of a map without observed places, whose ratios nobody
+        reads. The occurrences evaluated so are marked, and a later warm query that wants
+        gradients evaluates them again."""
         padded = self._padded(lam)
         one_row = lam.shape[0] == 1
         memory = self._memory if warm and one_row else None
         self._memory = None  # its answers are updated in place: not reusable if this query fails
-        answers, table = self._answers(lam, padded, memory)
+        answers, table, current = self._answers(lam, padded, memory, gradients)
         if one_row:
             known = tuple(torch.ones(a.value.shape[1], dtype=torch.bool) for a in answers)
-            self._memory = _Memory(lam[0].clone(), tuple(answers), known, table)
-        return self._query(lam, answers, table, mixing), self._mpe(lam, padded, answers)
+            self._memory = _Memory(lam[0].clone(), tuple(answers), known, table, current)
+        query = self._query(lam, answers, table, mixing) if gradients else self._value_only(lam, answers)
+        return query, self._mpe(lam, padded, answers)
+
+    @property
+    def last_evidence(self) -> Tensor | None:
+        """[N, C] the evidence of the last one-row :meth:`answer` this instance remembers
+        (None: none, or a taken-over one with places it has not answered yet)."""
+        memory = self._memory
+        return None if memory is None or bool(memory.lam.isnan().any()) else memory.lam
 
     def inherit(self, previous: InstanceSPN, kept: Sequence[np.ndarray], new_of_old: np.ndarray) -> None:
         """Take over ``previous``'s last one-row answers for the occurrences this instance
@@ -265,22 +281,24 @@ class InstanceSPN:
         memory = previous._memory
         if memory is None:
             return
-        old = {g.group: (a, known) for g, a, known in zip(previous._groups, memory.answers, memory.known)}
-        answers, known = [], []
+        old = {g.group: (a, known, current) for g, a, known, current in zip(previous._groups, memory.answers, memory.known, memory.current)}
+        answers, known, current = [], [], []
         for g in self._groups:
             n, size = g.index.shape
             if g.group in old:  # rows of new occurrences copy row 0 but are not known
                 rows = np.asarray(kept[g.group], dtype=np.int64)
                 source = np.maximum(rows, 0)
-                previous_answer, previous_known = old[g.group]
+                previous_answer, previous_known, previous_current = old[g.group]
                 source_t = torch.from_numpy(source)
                 answers.append(TemplateAnswers(*(None if f is None else f.index_select(1, source_t) for f in previous_answer.fields())))
                 known.append(torch.from_numpy(previous_known.numpy()[source] & (rows >= 0)))  # numpy: 3x torch's bool gather
+                current.append(torch.from_numpy(previous_current.numpy()[source] & (rows >= 0)))
             else:
                 answers.append(TemplateAnswers(
                     torch.zeros(1, n, dtype=memory.lam.dtype), None, torch.zeros(1, n, dtype=memory.lam.dtype), torch.zeros(1, n, size, dtype=torch.long)
                 ))
                 known.append(torch.zeros(n, dtype=torch.bool))
+                current.append(torch.zeros(n, dtype=torch.bool))
         lam = torch.full((self.num_places, memory.lam.shape[1]), torch.nan, dtype=memory.lam.dtype)
         survived = torch.from_numpy(np.asarray(new_of_old, dtype=np.int64))
         lam[survived[survived >= 0]] = memory.lam[survived >= 0]
@@ -296,30 +314,38 @@ class InstanceSPN:
             k, c = memory.table.shape[1], memory.table.shape[3]
             table = memory.table.new_zeros(1, k, _rows_with_spare(self.num_places), c)
             table[:, :, : self.num_places + 1] = memory.table.index_select(2, old_of_new)
-        self._memory = _Memory(lam, tuple(answers), tuple(known), table)
+        self._memory = _Memory(lam, tuple(answers), tuple(known), table, tuple(current))
 
-    def _answers(self, lam: Tensor, padded: Tensor, memory: _Memory | None) -> tuple[list[TemplateAnswers], Tensor]:
-        """Every group's per-occurrence values and MPE answers, and the jacobian table that
-        holds their gradients (:meth:`_jacobian_table`; the answers do not keep them). With
-        ``memory`` (one row), only the occurrences that are not known or touch a place whose
-        evidence changed are evaluated, and written over the memory's answers and table in
-        place."""
+    def _answers(
+        self, lam: Tensor, padded: Tensor, memory: _Memory | None, gradients: bool = True
+    ) -> tuple[list[TemplateAnswers], Tensor, tuple[Tensor, ...]]:
+        """Every group's per-occurrence values and MPE answers, the jacobian table that holds
+        their gradients (:meth:`_jacobian_table`; the answers do not keep them) and per group
+        whether each occurrence's gradient there is current. With ``memory`` (one row), only
+        the occurrences that are not known, touch a place whose evidence changed or (with
+        ``gradients``) lack a current gradient are evaluated, and written over the memory's
+        answers and table in place; without ``gradients`` none is written."""
         codes = _place_codes(padded)
         if memory is None:
-            answers = [_evaluate(g, padded, codes, g.index) for g in self._groups]
-            return [replace(a, jacobian=None) for a in answers], self._jacobian_table(answers, lam.shape[0])
+            answers = [_evaluate(g, padded, codes, g.index, jacobian=gradients) for g in self._groups]
+            table = self._jacobian_table(answers if gradients else [], lam)
+            current = tuple(torch.full((g.index.shape[0],), gradients, dtype=torch.bool) for g in self._groups)
+            return [replace(a, jacobian=None) for a in answers], table, current
         dirty = torch.cat([~(lam[0] == memory.lam).all(dim=1), torch.zeros(1, dtype=torch.bool)])  # NaN rows: new places
         answers = []
-        for g, old, known in zip(self._groups, memory.answers, memory.known):
-            rows = torch.nonzero(~known | torch.from_numpy(any_marked(dirty.numpy(), g.index.numpy())))[:, 0]
+        for g, old, known, current in zip(self._groups, memory.answers, memory.known, memory.current):
+            stale = ~known | torch.from_numpy(any_marked(dirty.numpy(), g.index.numpy()))
+            rows = torch.nonzero(stale | ~current if gradients else stale)[:, 0]
             if rows.numel() == 0:
                 answers.append(old)
                 continue
-            new = _evaluate(g, padded, codes, g.index[rows])
-            _write_jacobians(memory.table, g, new.jacobian, rows)
+            new = _evaluate(g, padded, codes, g.index[rows], jacobian=gradients)
+            if gradients:
+                _write_jacobians(memory.table, g, new.jacobian, rows)
+            current[rows] = gradients
             merged = (None if mine is None else mine.index_copy_(1, rows, theirs) for mine, theirs in zip(old.fields(), replace(new, jacobian=None).fields()))
             answers.append(TemplateAnswers(*merged))
-        return answers, memory.table
+        return answers, memory.table, memory.current
 
     def _query(self, lam: Tensor, answers: list[TemplateAnswers], table: Tensor, mixing: Mixing) -> InstanceQuery:
         if mixing not in MIXINGS:
@@ -338,17 +364,22 @@ class InstanceSPN:
         marginals = marginals / marginals.sum(dim=2, keepdim=True)  # exact up to rounding
         return InstanceQuery(log_value, marginals, grad.sum(dim=2).log())
 
-    def _jacobian_table(self, answers: list[TemplateAnswers], batch: int) -> Tensor:
-        """[B, K, N + 1 (+ spare), C]: each place's gradient in its occurrence of each
-        partition (every partition covers every place exactly once; row N: PAD slots).
+    def _value_only(self, lam: Tensor, answers: list[TemplateAnswers]) -> InstanceQuery:
+        """The query's log-likelihood, without gradients: marginals and ratios NaN."""
+        log_value = self._mixture(self._totals([a.value for a in answers], lam.shape[0], lam))
+        return InstanceQuery(log_value, torch.full_like(lam, torch.nan), torch.full(lam.shape[:2], torch.nan, dtype=lam.dtype))
+
+    def _jacobian_table(self, answers: list[TemplateAnswers], lam: Tensor) -> Tensor:
+        """[B, K, N + 1 (+ spare), C] for evidence ``lam`` [B, N, C]: each place's gradient in
+        its occurrence of each partition (every partition covers every place exactly once;
+        row N: PAD slots; zero where ``answers`` has none).
         Partition-major, so that :meth:`_backward` is one product with the partitions'
         weights over contiguous rows: over a 10,000-place table that took 0.3 ms against
         3.6 ms place-major. A one-row table has spare rows after the places', so that the next
         revision of a map that only grew takes it over without a copy (:meth:`inherit`)."""
-        c = answers[0].jacobian.shape[-1] if answers else 1
-        dtype = answers[0].jacobian.dtype if answers else torch.float32
+        batch, _, c = lam.shape
         rows = _rows_with_spare(self.num_places) if batch == 1 else self.num_places + 1
-        table = torch.zeros(batch, self.num_partitions, rows, c, dtype=dtype)
+        table = torch.zeros(batch, self.num_partitions, rows, c, dtype=lam.dtype)
         for g, a in zip(self._groups, answers):
             _write_jacobians(table, g, a.jacobian, None)
         return table
@@ -388,13 +419,15 @@ class InstanceSPN:
 @dataclass(frozen=True)
 class _Memory:
     """The last one-row answer: its evidence [N, C] (NaN rows: places it did not have), per
-    group the occurrences' values and MPE answers (their gradients are in ``table``) and
-    whether each is ``known`` [n] (False: new)."""
+    group the occurrences' values and MPE answers (their gradients are in ``table``),
+    whether each is ``known`` [n] (False: new) and whether its gradient is ``current``
+    (False: new, or last evaluated without gradients)."""
 
     lam: Tensor
     answers: tuple[TemplateAnswers, ...]
     known: tuple[Tensor, ...]
     table: Tensor  # [1, K, N + 1 + spare, C] the jacobian table of these answers (see InstanceSPN._jacobian_table)
+    current: tuple[Tensor, ...]  # per group [n]: whether the occurrence's gradient in the table is current
 
 
 def _rows_with_spare(num_places: int) -> int:
@@ -426,7 +459,7 @@ def _tabulated_values(g: _Group, evidence: Tensor, jacobian: bool) -> tuple[Tens
     scale = evidence.amax(dim=2, keepdim=True)  # > 0: no evidence row is all zero
     scaled = evidence / scale
     if jacobian:
-        sums = table_slot_sums(g.factor.table, scaled, g.factor.slot_matrix)
+        sums = table_slot_sums(g.factor.table, scaled, g.factor.prepared)
         value = (scaled[:, 0] * sums[:, 0]).sum(dim=1)
         grad = sums / (value[:, None, None] * scale)
     else:  # the value alone: half the contraction
@@ -448,38 +481,44 @@ def _write_jacobians(table: Tensor, g: _Group, jacobian: Tensor, rows: Tensor | 
     table[:, partition[:, None].expand_as(index), index] = jacobian
 
 
-def _evaluate(g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True) -> TemplateAnswers:
-    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g`` (values and
-    gradients with ``query``, the MPE with ``mpe``): each distinct evidence pattern
-    (:func:`_dedupe`) goes through the template SPN once, unless the group's memo already
-    knows it (it keeps complete answers: used when both are asked for, the answer path)."""
+def _evaluate(
+    g: _Group, padded: Tensor, codes: Tensor, index: Tensor, query: bool = True, mpe: bool = True, jacobian: bool = True
+) -> TemplateAnswers:
+    """Answers [B, n] of the occurrences ``index`` [n, |T|] of group ``g`` (values, and
+    gradients with ``jacobian``, with ``query``; the MPE with ``mpe``): each distinct
+    evidence pattern (:func:`_dedupe`) goes through the template SPN once, unless the
+    group's memo already knows it (it keeps complete answers: read when values and MPE are
+    asked for, the answer path, and added to only when gradients are too)."""
     pat = _dedupe(padded, codes, index)
     memo = g.memo if query and mpe and g.categorical is None else None
     if memo is None:
-        return _pattern_answers(g, pat.evidence, query, mpe).take(pat.inverse)
+        return _pattern_answers(g, pat.evidence, query, mpe, jacobian).take(pat.inverse)
     keys = memo.keys_of(pat.codes)
     found, position = memo.lookup(keys)
     if bool(found.all()):
-        return memo.answers.take(position).take(pat.inverse)
+        remembered = memo.answers.take(position)
+        return (remembered if jacobian else replace(remembered, jacobian=None)).take(pat.inverse)
     missing = ~found
-    computed = _pattern_answers(g, pat.evidence[missing], query, mpe)
+    computed = _pattern_answers(g, pat.evidence[missing], query, mpe, jacobian)
     unique = computed
     if bool(found.any()):
-        unique = TemplateAnswers(*(torch.empty((found.shape[0], *f.shape[1:]), dtype=f.dtype) for f in computed.fields()))
+        unique = TemplateAnswers(*(None if f is None else torch.empty((found.shape[0], *f.shape[1:]), dtype=f.dtype) for f in computed.fields()))
         for mine, known, new in zip(unique.fields(), memo.answers.take(position[found]).fields(), computed.fields()):
-            mine[found], mine[missing] = known, new
-    memo.add(keys[missing], computed)
+            if mine is not None:
+                mine[found], mine[missing] = known, new
+    if jacobian:
+        memo.add(keys[missing], computed)
     return unique.take(pat.inverse)
 
 
-def _pattern_answers(g: _Group, evidence: Tensor, query: bool, mpe: bool) -> TemplateAnswers:
+def _pattern_answers(g: _Group, evidence: Tensor, query: bool, mpe: bool, jacobian: bool = True) -> TemplateAnswers:
     """The template SPN's answers on distinct patterns ``evidence`` [U, |T|, C]."""
-    value, jacobian = g.values(evidence, jacobian=True) if query else (None, None)
+    value, gradient = g.values(evidence, jacobian=jacobian) if query else (None, None)
     if not mpe:
-        return TemplateAnswers(value, jacobian)
+        return TemplateAnswers(value, gradient)
     with torch.no_grad():
         log_value, state = g.mpe(evidence)
-    return TemplateAnswers(value, jacobian, log_value, state)
+    return TemplateAnswers(value, gradient, log_value, state)
 
 
 @dataclass(frozen=True)

@@ -279,6 +279,13 @@ class MapBP:
         bp._state = bp._inherited_state(previous, kept, new_of_old, update.recomputed)
         return bp
 
+    @property
+    def last_evidence(self) -> Tensor | None:
+        """[1, N, C] the evidence of the last one-row query whose state is kept (None: none,
+        or a carried-over state with places not queried yet)."""
+        state = self._state
+        return None if state is None or bool(state.lam.isnan().any()) else state.lam
+
     @torch.inference_mode()  # its state is written in place: always in inference mode (see TemplateModel.infer)
     def beliefs(self, lam: Tensor, warm: bool = False, should_stop: StopCheck | None = None) -> MapBeliefs:
         """Beliefs of every place under evidence ``lam`` [B, N, C] (one-hot rows clamp, rows of

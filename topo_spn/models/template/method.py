@@ -30,6 +30,9 @@ class TemplateInferenceModel(TrainedModelAdapter):
         r = self.model.infer(topo_map, partitions=partitions, seed=seed, should_stop=should_stop)
         return Beliefs(r.place_ids, r.categories, r.marginals, r.most_likely(), r.place_novelty, r.log_likelihood, r.novelty)
 
+    def upkeep(self) -> bool:
+        return self.model.upkeep()
+
 
 def train(inputs: TrainInputs, config: TemplateConfig) -> TemplateModel:
     """The template model of ``inputs.maps``; with ``inputs.sequences`` its novelty is also

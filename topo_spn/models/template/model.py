@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 from topo_spn.graph.grown_components import grown_components
 from topo_spn.graph.partition import PartitionSet, partition_graph
 from topo_spn.graph.partition_update import structure_change, update_partitions
-from topo_spn.graph.templates import template_list
+from topo_spn.graph.templates import PlaceGraph, template_list
 from topo_spn.graph.topo_map import TopoMap
 from topo_spn.models.errors import ModelError
 from topo_spn.models.map_evidence import (
@@ -285,11 +285,15 @@ class TemplateModel:
         templates = template_list(self.config.templates)
         previous = self._latest_structure(k, attempts, seed) if key is not None else None
         update, change = None, None
-        if previous is not None and previous.updates < FULL_REPARTITION_EVERY and previous.density <= previous.baseline * (1 + PACKING_DRIFT):
+        if previous is not None:
             change = structure_change(previous.ids, previous.edges, arrays.ids, arrays.edges)
             if change.changed.sum() + (change.new_of_old < 0).sum() <= INCREMENTAL_SHARE * arrays.num_places:
+                if previous.due_for_refresh:  # what upkeep() would have done between the maps
+                    previous = self._refresh(previous)
                 rng = np.random.default_rng([seed, int(key[1][:8], 16)])  # deterministic per sequence of maps
                 update = update_partitions(previous.partitions, change.new_of_old, change.changed, graph, templates, rng)
+            else:
+                change = None
         if update is None:
             parts = partition_graph(graph, templates, k, np.random.default_rng(seed), attempts)
         else:
@@ -310,11 +314,49 @@ class TemplateModel:
             )
         if key is not None:
             self._cache[key] = structure
+            structure.key = key
             while len(self._cache) > 1 and (
                 len(self._cache) > CACHE_SIZE or sum(s.partitions.num_places for s in self._cache.values()) > CACHE_PLACES
             ):
                 self._cache.popitem(last=False)
         return structure
+
+    def upkeep(self) -> bool:
+        """Work that can wait until a map has been answered (the node does it between maps):
+        once the latest structure's repairs pack worse than its last full partitioning by
+        ``PACKING_DRIFT``, or after ``FULL_REPARTITION_EVERY`` repairs, its map is partitioned
+        afresh and its last evidence answered again on the fresh structure (the instance
+        SPN's answers and BP's messages, which the next revision starts from). The next
+        revision is then repaired from a fresh packing without paying for one. Had this not
+        run, the next revision does the same work first, so answers never depend on whether
+        it ran (docs/design.md, "Growing maps"). Not stoppable: when the next revision
+        arrives meanwhile, finishing costs it less than doing it all again would. Returns
+        whether there was such work."""
+        if not self._cache:
+            return False
+        latest = next(reversed(self._cache.values()))
+        if not latest.due_for_refresh:
+            return False
+        self._refresh(latest)
+        return True
+
+    def _refresh(self, structure: _Structure) -> _Structure:
+        """``structure``'s map partitioned afresh (as a map seen the first time is), its last
+        one-row evidence answered by the new instance SPN and (if it had one) BP, in the
+        cache in ``structure``'s place."""
+        k, attempts, seed = structure.settings
+        graph = PlaceGraph.from_edges(structure.partitions.num_places, structure.edges)
+        parts = partition_graph(graph, template_list(self.config.templates), k, np.random.default_rng(seed), attempts)
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=structure.regions, memos=self._memos, factors=self._factors)
+        fresh = _Structure(parts, structure.edges, structure.regions, instance, structure.ids, structure.settings, 0, _density(parts))
+        if (lam := structure.instance.last_evidence) is not None:
+            instance.answer(lam[None], "posterior", warm=True)  # nothing to start from: answered afresh, remembered
+        if structure._map_bp is not None and (bp_lam := structure._map_bp.last_evidence) is not None:
+            fresh.map_bp(self).beliefs(bp_lam, warm=True)
+        if structure.key is not None and self._cache.get(structure.key) is structure:
+            self._cache[structure.key] = fresh
+            fresh.key = structure.key
+        return fresh
 
     def _latest_structure(self, k: int, attempts: int, seed: int) -> _Structure | None:
         """The most recently used cached structure partitioned with the same K, attempts and
@@ -393,7 +435,8 @@ class TemplateModel:
             query, mpe = structure.instance.answer(lam_t, mixing or self.config.mixing, warm=True)
             marginals = query.marginals
         else:  # log S and the leave-one-out ratios do not depend on the mixing; "posterior" is one backward pass
-            query, mpe = structure.instance.answer(lam_t, "posterior", warm=True)
+            # the ratios are read at observed places only: without any, no gradients
+            query, mpe = structure.instance.answer(lam_t, "posterior", warm=True, gradients=bool((observed >= 0).any()))
             stop_if_asked(should_stop)
             marginals = structure.map_bp(self).beliefs(lam_t, warm=True, should_stop=should_stop).marginals
         log_likelihood = float(query.log_likelihood[0])
@@ -443,10 +486,17 @@ class _Structure:
     # renumbering: BP starts from its messages (dropped once used)
     origin: tuple[_Structure, tuple[np.ndarray, ...], np.ndarray] | None = None
     _map_bp: MapBP | None = None
+    key: tuple | None = None  # its key in the model's cache, once there
 
     @cached_property
     def density(self) -> float:
         return _density(self.partitions)
+
+    @property
+    def due_for_refresh(self) -> bool:
+        """Whether the next revision should be repaired from a fresh partitioning of this
+        map rather than from these partitions (see :meth:`TemplateModel.upkeep`)."""
+        return self.updates >= FULL_REPARTITION_EVERY or self.density > self.baseline * (1 + PACKING_DRIFT)
 
     def map_bp(self, model: TemplateModel) -> MapBP:
         if self._map_bp is None:
