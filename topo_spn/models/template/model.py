@@ -4,6 +4,7 @@ an instance SPN rebuilt for every map, and its answers.
     model = TemplateModel.train(maps, TemplateConfig())      # maps: TopoMaps in class labels
     model.save("model.tspn"); model = TemplateModel.load("model.tspn")
     result = model.infer(topo_map)                            # marginals, MPE, novelty, ...
+    model.upkeep()                                            # between a growing map's revisions (optional)
 
 Rebuilding the instance SPN for a map is partitioning plus index tensors; the template SPNs
 (the weights) are shared and never re-trained. Each connected component of a map gets its
@@ -14,7 +15,10 @@ re-uses them, and only the SPN passes run. A map whose structure changed a littl
 usual update while a robot explores: a few places added) is partitioned incrementally from
 the latest cached structure; its instance SPN re-uses that structure's answers for the
 occurrences it kept and its map-wide BP starts from that structure's messages
-(docs/design.md, "Growing maps").
+(docs/design.md, "Growing maps"). Once repairs have packed it too loosely, the map is
+partitioned afresh: by :meth:`TemplateModel.upkeep` between two revisions where the caller
+has the time (the inference node does), else at the start of the next ``infer``, with the
+same answers either way.
 """
 
 from __future__ import annotations
