@@ -195,12 +195,13 @@ def _mate_indices(group_size: int, groups: int, c: int) -> tuple[Tensor, ...]:
     return tuple(torch.tensor(m, dtype=torch.long) for m in mates)
 
 
-def _mates_product(flat: Tensor, mates: tuple[Tensor, ...]) -> Tensor:
+def _mates_product(flat: Tensor, mates: tuple[Tensor, ...], dim: int = 1) -> Tensor:
     """[B, slots * C^m] each slot's leave-one-out product of its m mates' ``lam``
-    (:func:`_mate_indices`) from the rows' flat ``lam`` [B, slots * C]."""
-    product = flat.index_select(1, mates[0])
+    (:func:`_mate_indices`) from the rows' flat ``lam`` [B, slots * C] (``dim=0``: both
+    transposed, the batch last)."""
+    product = flat.index_select(dim, mates[0])
     for index in mates[1:]:
-        product = product * flat.index_select(1, index)
+        product = product * flat.index_select(dim, index)
     return product
 
 
@@ -288,10 +289,7 @@ def _leave_one_out_slot_sums(table: Tensor, lam: Tensor, between: Tensor | None 
     first_state, first_mates, by_slot = _leave_one_out_plan(half, c)
     width = c ** (half - 1)
     flat = lam.reshape(batch, size * c).T.contiguous()  # [|T| * C, B]
-    mates = _mate_indices(half, 2, c)
-    others = flat.index_select(0, mates[0])
-    for index in mates[1:]:
-        others = others * flat.index_select(0, index)  # [|T| * C^(half-1), B]
+    others = _mates_product(flat, _mate_indices(half, 2, c), dim=0)  # [|T| * C^(half-1), B]
     outer = (flat.index_select(0, first_state) * others.index_select(0, first_mates)).view(2, c**half, batch)
     # outer's halves come second half first, so that half h's table is row h of the product
     tables = torch.bmm(halves_matrices(table) if between is None else between, outer).view(2 * c**half, batch)
