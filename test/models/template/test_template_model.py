@@ -452,6 +452,37 @@ def test_upkeep_between_maps_does_the_next_revisions_fresh_partitioning_with_the
     assert worked >= 2
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_upkeep_changes_no_answer_under_random_edits_and_repeated_maps(model, floors, seed: int) -> None:
+    """Places removed, edges added and the same structure published again with other
+    evidence (a classifier's refreshed likelihoods): with upkeep after every answer or
+    never, every answer is identical, also a repeated map's right after an upkeep replaced
+    its structure in the cache."""
+    rng = np.random.default_rng(seed)
+    topo_map = copy.deepcopy(floors[4])
+    deferred, inline = copy.deepcopy(model), copy.deepcopy(model)
+    deferred.clear_cache(), inline.clear_cache()
+    worked = 0
+    for _ in range(30):
+        ids = list(topo_map.places)
+        kind = int(rng.integers(3))
+        if kind == 0 and len(ids) > 20:
+            topo_map.remove_place(int(rng.choice(ids)))
+        elif kind == 1:
+            a, b = rng.choice(ids, 2, replace=False)
+            topo_map.add_edge(int(a), int(b))
+        topo_map.revision += 1
+        lam = deferred.evidence(topo_map)
+        if kind == 2:  # the same structure, other evidence
+            lam[rng.random(len(topo_map)) < 0.3] = 1.0
+        x, y = deferred.infer(topo_map, evidence=lam), inline.infer(topo_map, evidence=lam)
+        np.testing.assert_array_equal(x.marginals, y.marginals)
+        np.testing.assert_array_equal(x.mpe, y.mpe)
+        assert x.log_likelihood == y.log_likelihood
+        worked += deferred.upkeep()
+    assert worked >= 3
+
+
 def test_novelty_ranks_the_observed_categories_and_marginalises_soft_evidence(model, floors) -> None:
     """The calibration ranks log S / n among maps with observed categories; soft rows (a
     place classifier's likelihoods) put log S on another scale, where every map scored 0.

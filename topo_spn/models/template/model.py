@@ -284,7 +284,8 @@ class TemplateModel:
             key = (arrays.num_places, digest, k, attempts, seed)
             if key in self._cache:
                 self._cache.move_to_end(key)
-                return self._cache[key]
+                cached = self._cache[key]
+                return self._refresh(cached) if cached.due_for_refresh else cached  # what upkeep() would have done
         graph = place_graph(topo_map)
         templates = template_list(self.config.templates)
         previous = self._latest_structure(k, attempts, seed) if key is not None else None
@@ -332,8 +333,9 @@ class TemplateModel:
         afresh and its last evidence answered again on the fresh structure (the instance
         SPN's answers and BP's messages, which the next revision starts from). The next
         revision is then repaired from a fresh packing without paying for one. Had this not
-        run, the next revision does the same work first, so answers never depend on whether
-        it ran (docs/design.md, "Growing maps"). Not stoppable: when the next revision
+        run, the next query (of the next revision, or of this map again) does the same work
+        first, so answers never depend on whether it ran (docs/design.md, "Growing maps").
+        Not stoppable: when the next revision
         arrives meanwhile, finishing costs it less than doing it all again would. Returns
         whether there was such work."""
         if not self._cache:
