@@ -21,7 +21,7 @@ Two more tables (``--growing-only``: only these) time the path a robot's node ta
 map grows by 1-3 places per update (``topo_spn.data.growing``, breadth-first from a random
 place) and every revision is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
 BP started from its messages; medians over 30 updates near each size, split by how many
-places the update added, beside the incremental partitioning alone; once with observed
+places the update added, and the slowest tenth (p90), beside the incremental partitioning alone; once with observed
 categories, once with every visited place's evidence soft (a place classifier's). After
 each answer the bench calls ``upkeep`` as the node does (a drifted map's fresh
 partitioning, off the answer's path) and reports how many updates had some and its median;
@@ -131,8 +131,9 @@ def _growing_rows(
     evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray],
 ) -> None:
     print(f"\ngrowing map, K = {model.config.partitions}, {label}: infer per update (1-3 places added), median ms;")
-    print("upkeep after each answer (as the node does it): how many updates had some, its median ms, and without upkeep")
-    print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'partitions':>11s} {'upkeeps':>8s} {'ms':>6s} {'no upkeep':>10s}")
+    print("p90: the slowest tenth; upkeep after each answer (as the node does it): how many updates had some, its median ms;")
+    print("no upkeep: the median when nobody calls it")
+    print(f"{'map':30s} {'places':>7s} {'+1 place':>9s} {'+2':>7s} {'+3':>7s} {'all':>7s} {'p90':>6s} {'partitions':>11s} {'upkeeps':>8s} {'ms':>6s} {'no upkeep':>10s}")
     for name, topo_map in maps:
         revisions = list(growing_revisions(topo_map, np.random.default_rng(3), first=len(topo_map) - 2 * updates))
         model.clear_cache()
@@ -166,7 +167,7 @@ def _growing_rows(
         upkeep = f"{statistics.median(upkeeps):>6.1f}" if upkeeps else f"{'-':>6s}"
         without = _median_without_upkeep(model, revisions[: updates + 4], evidence)
         print(
-            f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f}"
+            f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f} {np.percentile(every, 90):>6.1f}"
             f" {statistics.median(partition_times):>11.1f} {len(upkeeps):>8d} {upkeep} {without:>10.1f}"
         )
         model.clear_cache()
