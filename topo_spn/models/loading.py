@@ -46,7 +46,11 @@ class Beliefs:
 
 
 class InferenceModel(Protocol):
-    """What the node and the demo need of a loaded model, whatever its method."""
+    """What the node and the demo need of a loaded model, whatever its method.
+
+    A model may also offer ``upkeep() -> bool``: work that can wait until the last map has
+    been answered, which the node does after publishing (True if there was any). It must
+    never change what later maps are answered. A model without it defers nothing."""
 
     @property
     def method(self) -> str:
@@ -64,11 +68,6 @@ class InferenceModel(Protocol):
         (a method whose inference is one short pass may never ask it).
         A map of another category set than :attr:`categories` raises
         :class:`~topo_spn.models.map_evidence.CategoryMismatchError` (the node refuses it with that message)."""
-
-    def upkeep(self) -> bool:
-        """Work that can wait until the last map has been answered (the node does it after
-        publishing); True if there was any. Never changes what later maps are answered
-        (a method that defers nothing returns False)."""
 
 
 LoadedModel = InferenceModel  # the name the inference node imports
@@ -91,9 +90,6 @@ class TrainedModelAdapter:
     @property
     def categories(self) -> tuple[str, ...]:
         return tuple(self.model.categories)
-
-    def upkeep(self) -> bool:
-        return False
 
 
 def load_model(path: Path, method: str) -> InferenceModel:

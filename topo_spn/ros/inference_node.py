@@ -320,9 +320,13 @@ class SpnInferenceNode(ManagedNode):
 
     def _upkeep(self, model: LoadedModel) -> None:
         """The model's deferred work (a fresh partitioning of a drifted map), after the
-        beliefs are out: off the path from map to beliefs."""
+        beliefs are out: off the path from map to beliefs. Optional: a model without
+        ``upkeep`` (a plug-in method's, say) defers nothing."""
+        upkeep = getattr(model, "upkeep", None)
+        if upkeep is None:
+            return
         with self._inference_lock:
-            if model.upkeep():
+            if upkeep():
                 self.stats["upkeeps"] += 1
 
     def _newer_map_waiting(self) -> bool:
