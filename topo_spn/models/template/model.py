@@ -300,19 +300,12 @@ class TemplateModel:
             else:
                 change = None
         if update is None:
-            parts = partition_graph(graph, templates, k, np.random.default_rng(seed), attempts)
+            structure = self._fresh_structure(graph, arrays.edges, graph.components(), arrays.ids, (k, attempts, seed))
         else:
             parts = update.partitions
-        if change is not None and change.only_grew:
-            regions = grown_components(previous.regions, arrays.num_places, change.added)
-        else:
-            regions = graph.components()
-        instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos, factors=self._factors)
-        if update is not None:
+            regions = grown_components(previous.regions, arrays.num_places, change.added) if change.only_grew else graph.components()
+            instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos, factors=self._factors)
             instance.inherit(previous.instance, update.kept, change.new_of_old)
-        if update is None:
-            structure = _Structure(parts, arrays.edges, regions, instance, arrays.ids, (k, attempts, seed), 0, _density(parts))
-        else:
             origin = (previous, update.kept, change.new_of_old)
             structure = _Structure(
                 parts, arrays.edges, regions, instance, arrays.ids, (k, attempts, seed), previous.updates + 1, previous.baseline, origin
@@ -335,9 +328,8 @@ class TemplateModel:
         revision is then repaired from a fresh packing without paying for one. Had this not
         run, the next query (of the next revision, or of this map again) does the same work
         first, so answers never depend on whether it ran (docs/design.md, "Growing maps").
-        Not stoppable: when the next revision
-        arrives meanwhile, finishing costs it less than doing it all again would. Returns
-        whether there was such work."""
+        Not stoppable: when the next revision arrives meanwhile, finishing costs it less than
+        doing it all again would. Returns whether there was such work."""
         if not self._cache:
             return False
         latest = next(reversed(self._cache.values()))
@@ -350,19 +342,26 @@ class TemplateModel:
         """``structure``'s map partitioned afresh (as a map seen the first time is), its last
         one-row evidence answered by the new instance SPN and (if it had one) BP, in the
         cache in ``structure``'s place."""
-        k, attempts, seed = structure.settings
         graph = PlaceGraph.from_edges(structure.partitions.num_places, structure.edges)
-        parts = partition_graph(graph, template_list(self.config.templates), k, np.random.default_rng(seed), attempts)
-        instance = InstanceSPN(parts, self.spns, self._weights, regions=structure.regions, memos=self._memos, factors=self._factors)
-        fresh = _Structure(parts, structure.edges, structure.regions, instance, structure.ids, structure.settings, 0, _density(parts))
+        fresh = self._fresh_structure(graph, structure.edges, structure.regions, structure.ids, structure.settings)
         if (lam := structure.instance.last_evidence) is not None:
-            instance.answer(lam[None], "posterior", warm=True)  # nothing to start from: answered afresh, remembered
+            fresh.instance.answer(lam[None], "posterior", warm=True)  # nothing to start from: answered afresh, remembered
         if structure._map_bp is not None and (bp_lam := structure._map_bp.last_evidence) is not None:
             fresh.map_bp(self).beliefs(bp_lam, warm=True)
         if structure.key is not None and self._cache.get(structure.key) is structure:
             self._cache[structure.key] = fresh
             fresh.key = structure.key
         return fresh
+
+    def _fresh_structure(
+        self, graph: PlaceGraph, edges: np.ndarray, regions: np.ndarray, ids: np.ndarray, settings: tuple[int, int, int]
+    ) -> _Structure:
+        """The structure of a map seen the first time: Algorithm 1's K partitions from the
+        seed (the same for a given map) and their instance SPN; the baseline of later repairs."""
+        k, attempts, seed = settings
+        parts = partition_graph(graph, template_list(self.config.templates), k, np.random.default_rng(seed), attempts)
+        instance = InstanceSPN(parts, self.spns, self._weights, regions=regions, memos=self._memos, factors=self._factors)
+        return _Structure(parts, edges, regions, instance, ids, settings, 0, _density(parts))
 
     def _latest_structure(self, k: int, attempts: int, seed: int) -> _Structure | None:
         """The most recently used cached structure partitioned with the same K, attempts and
