@@ -96,3 +96,17 @@ def test_the_protocol_scores_every_method_and_the_classifier_alone_is_its_argmax
     assert sum(pooled.values()) == sum(sum(c.values()) for c in per_fold)
     text = format_classifier_report(report)
     assert "group cross-building | classifier evidence, visited places" in text and "pairwise MRF" in text
+
+
+def test_the_prior_mix_row_is_the_instance_spns_average_of_partition_marginals(fold):
+    """The row is the instance SPN's mixture with prior weights under the classifier's evidence
+    (its query, asked directly here), not map BP's beliefs."""
+    models, test = fold
+    m = test[0]
+    lam = classifier_evidence(models.classifier, m)
+    posteriors = models.posteriors(m)
+    topo_map = m.eval_map.topo_map
+    spn = models.template.instance(topo_map)
+    expected = spn.query(torch.from_numpy(lam).to(torch.float32)[None], "prior").marginals[0].double().numpy()
+    np.testing.assert_allclose(posteriors["template (prior mix)"], expected, atol=1e-6)
+    assert not np.allclose(posteriors["template (prior mix)"], posteriors["template (map BP)"], atol=1e-3)

@@ -10,6 +10,11 @@ the classifier alone can only say its training prior's majority class):
 * ``classifier``: likelihood x the classifier's training prior, normalised (its posterior;
   the floor of the likelihoods aside);
 * ``template (map BP)``: the template model's default beliefs with that evidence;
+* ``template (prior mix)``: the same model's instance SPN, the thesis' mixture over its K
+  partitions with their exact marginals averaged (``beliefs: partitions``, ``mixing:
+  prior``). Context reaches a place only from its own template occurrences, so no loop of
+  soft evidence feeds back on itself: with the classifier's evidence it is the better
+  calibrated of the two (README, "Place classifier");
 * ``pairwise MRF``: the pairwise MRF baseline's marginals with the same evidence.
 
 Per split fold (:mod:`.splits`) the classifier, the template model and the MRF are trained
@@ -41,7 +46,7 @@ from topo_spn.models.baselines import PairwiseMRF
 from topo_spn.models.template.config import TrainingSettings
 from topo_spn.models.template.model import TemplateModel
 
-METHODS = ("classifier", "template (map BP)", "pairwise MRF")
+METHODS = ("classifier", "template (map BP)", "template (prior mix)", "pairwise MRF")
 SUBSETS = ("all labelled", "visited")
 
 
@@ -120,6 +125,7 @@ class FoldModels:
         return {
             "classifier": classifier_posteriors(self.classifier, lam),
             "template (map BP)": self.template.infer(topo_map, evidence=lam).marginals,
+            "template (prior mix)": self.template.infer(topo_map, evidence=lam, beliefs="partitions", mixing="prior").marginals,
             "pairwise MRF": self.mrf.marginals(topo_map, lam[None])[0],
         }
 
