@@ -17,12 +17,14 @@ repeats:
   structure (cold: partitions not cached) and with the same map again (warm: partitions
   cached and BP starting where it stopped, so it has nothing to update).
 
-Two more tables (``--growing-only``: only these) time the path a robot's node takes: the
+Three more tables (``--growing-only``: only these) time the path a robot's node takes: the
 map grows by 1-3 places per update (``topo_spn.data.growing``, breadth-first from a random
 place) and every revision is answered by ``infer`` with K = 40, partitioned incrementally from the previous one and
 BP started from its messages; medians over 30 updates near each size, split by how many
 places the update added, and the slowest tenth (p90), beside the incremental partitioning alone; once with observed
-categories, once with every visited place's evidence soft (a place classifier's). After
+categories, once with every visited place's evidence soft (a place classifier's), and
+once soft with ``beliefs="partitions"`` (the instance SPN's prior mix, no BP: what README
+recommends for a classifier-fed robot). After
 each answer the bench calls ``upkeep`` as the node does (a drifted map's fresh
 partitioning, off the answer's path) and reports how many updates had some and its median;
 the last column is the median ``infer`` over the same revisions with nobody calling it.
@@ -53,7 +55,7 @@ from topo_spn.graph.partition_update import structure_change, update_partitions
 from topo_spn.graph.templates import template_list
 from topo_spn.graph.topo_map import Place, TopoMap
 from topo_spn.models.map_evidence import label_evidence, labels
-from topo_spn.models.template.config import TemplateConfig
+from topo_spn.models.template.config import Beliefs, TemplateConfig
 from topo_spn.models.template.data import place_graph
 from topo_spn.models.template.model import TemplateModel
 
@@ -118,9 +120,17 @@ def stable_soft_evidence(topo_map: TopoMap, categories: tuple[str, ...]) -> np.n
     return lam
 
 
+GROWING_CASES: tuple[tuple[str, Callable[[TopoMap, tuple[str, ...]], np.ndarray], Beliefs], ...] = (
+    ("observed categories", stable_evidence, "map"),
+    ("classifier-like soft evidence", stable_soft_evidence, "map"),
+    # what README recommends for a robot whose evidence is a place classifier's: no BP at all
+    ("classifier-like soft evidence, beliefs: partitions (prior mix)", stable_soft_evidence, "partitions"),
+)
+
+
 def growing_table(model: TemplateModel, maps: list[tuple[str, TopoMap]], updates: int = 30) -> None:
-    for label, evidence in (("observed categories", stable_evidence), ("classifier-like soft evidence", stable_soft_evidence)):
-        _growing_rows(model, maps, updates, label, evidence)
+    for label, evidence, beliefs in GROWING_CASES:
+        _growing_rows(model, maps, updates, label, evidence, beliefs)
 
 
 def _growing_rows(
@@ -129,6 +139,7 @@ def _growing_rows(
     updates: int,
     label: str,
     evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray],
+    beliefs: Beliefs,
 ) -> None:
     print(f"\ngrowing map, K = {model.config.partitions}, {label}: infer per update (1-3 places added), median ms;")
     print("p90: the slowest tenth; upkeep after each answer (as the node does it): how many updates had some, its median ms;")
@@ -145,7 +156,7 @@ def _growing_rows(
         for i, revision in enumerate(revisions[: updates + 4]):
             lam = evidence(revision, model.categories)
             start = time.perf_counter()
-            model.infer(revision, evidence=lam)
+            model.infer(revision, evidence=lam, beliefs=beliefs)
             elapsed = (time.perf_counter() - start) * 1e3
             start = time.perf_counter()
             if model.upkeep() and i >= 3:
@@ -165,7 +176,7 @@ def _growing_rows(
         cells = [f"{statistics.median(by_added[a]):>7.1f}" if by_added.get(a) else f"{'-':>7s}" for a in (1, 2, 3)]
         every = [t for times in by_added.values() for t in times]
         upkeep = f"{statistics.median(upkeeps):>6.1f}" if upkeeps else f"{'-':>6s}"
-        without = _median_without_upkeep(model, revisions[: updates + 4], evidence)
+        without = _median_without_upkeep(model, revisions[: updates + 4], evidence, beliefs)
         print(
             f"{name:30s} {len(topo_map):>7d}   {cells[0]} {cells[1]} {cells[2]} {statistics.median(every):>7.1f} {np.percentile(every, 90):>6.1f}"
             f" {statistics.median(partition_times):>11.1f} {len(upkeeps):>8d} {upkeep} {without:>10.1f}"
@@ -173,7 +184,9 @@ def _growing_rows(
         model.clear_cache()
 
 
-def _median_without_upkeep(model: TemplateModel, revisions: list[TopoMap], evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray]) -> float:
+def _median_without_upkeep(
+    model: TemplateModel, revisions: list[TopoMap], evidence: Callable[[TopoMap, tuple[str, ...]], np.ndarray], beliefs: Beliefs
+) -> float:
     """Median ms of ``infer`` over the same revisions when nothing calls ``upkeep`` (each
     drifted revision's successor then partitions afresh itself, with the same answers)."""
     model.clear_cache()
@@ -181,7 +194,7 @@ def _median_without_upkeep(model: TemplateModel, revisions: list[TopoMap], evide
     for i, revision in enumerate(revisions):
         lam = evidence(revision, model.categories)
         start = time.perf_counter()
-        model.infer(revision, evidence=lam)
+        model.infer(revision, evidence=lam, beliefs=beliefs)
         if i >= 3:
             times.append((time.perf_counter() - start) * 1e3)
     return statistics.median(times)

@@ -334,6 +334,28 @@ def test_a_growing_map_is_partitioned_incrementally_and_answered_as_from_scratch
     assert compared >= len(revisions) // 2
 
 
+def test_a_growing_map_with_soft_evidence_gets_the_prior_mix_of_a_scratch_instance_spn(model, floors) -> None:
+    """The classifier-fed robot's setting (``beliefs="partitions"``, prior mixing; README,
+    "Place classifier"): over revisions growing by 1-3 places, each with a classifier's
+    likelihood rows at its visited places and nothing observed, the warm, inherited
+    instance SPN's prior mix equals that of one built from scratch over the same
+    partitions (1e-5), and it is not BP's answer."""
+    model.clear_cache()
+    floor = floors[4]
+    revisions = list(growing_revisions(floor, np.random.default_rng(5), first=len(floor) - 10))
+    for revision in revisions:
+        lam = model.evidence(revision)
+        lam = np.where(lam.sum(axis=1, keepdims=True) == 1, 0.1 + 0.8 * lam, lam)  # soft rows, no place observed
+        result = model.infer(revision, evidence=lam, beliefs="partitions", mixing="prior")
+        structure = model._structure(revision, None, 0)
+        scratch = InstanceSPN(structure.partitions, model.spns, model._weights, regions=place_graph(revision).components())
+        expected = scratch.query(torch.from_numpy(lam).to(torch.float32)[None], "prior")
+        np.testing.assert_allclose(result.marginals, expected.marginals[0].double().numpy(), atol=1e-5)
+        assert result.log_likelihood == pytest.approx(float(expected.log_likelihood[0]), abs=1e-5)
+    assert structure.updates == len(revisions) - 1  # answered on the incremental path throughout
+    assert not np.allclose(result.marginals, model.infer(revisions[-1], evidence=lam).marginals, atol=1e-3)
+
+
 def test_a_revision_whose_answers_its_successor_took_over_still_answers_exactly(model, floors) -> None:
     """A grown map's next revision takes over the instance SPN's gradient table instead of
     copying it; asked again, the earlier revision (still cached) answers from scratch, and
