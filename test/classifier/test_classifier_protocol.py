@@ -98,7 +98,7 @@ def test_the_protocol_scores_every_method_and_the_classifier_alone_is_its_argmax
     assert "group cross-building | classifier evidence, visited places" in text and "pairwise MRF" in text
 
 
-def test_the_prior_mix_row_is_the_instance_spns_average_of_partition_marginals(fold):
+def test_the_prior_mix_row_is_the_instance_spns_prior_mixture(fold):
     """The row is the instance SPN's mixture with prior weights under the classifier's evidence
     (its query, asked directly here), not map BP's beliefs."""
     models, test = fold
