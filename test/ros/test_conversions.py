@@ -103,11 +103,15 @@ def test_semantic_map_carries_the_beliefs_as_arrays():
     topo_map = example_map()
     source = topo_map_to_msg(topo_map)
     ids = np.array(list(topo_map.places))
-    marginals = np.full((7, 4), 0.25)
-    mpe = ["DW", "CR", None, "1PO", "2PO", "CR", "CR"]
+    best = [0, 1, 2, 3, 0, 3, 3]  # the marginals' most probable class, unlike the MPE at places 2, 4 and 5
+    marginals = np.full((7, 4), 0.1)
+    marginals[np.arange(7), best] = 0.7
+    mpe = ["DW", "CR", None, "1PO", "2PO", "CR", "2PO"]
     beliefs = Beliefs(ids, topo_map.categories, marginals, mpe, np.arange(7.0), -3.5, 0.5)
     answer = semantic_map_from_msg(semantic_map_msg(source, beliefs, "template"))
     np.testing.assert_array_equal(answer.place_ids, ids)
     np.testing.assert_allclose(answer.probabilities, marginals)
     assert answer.most_likely == mpe and answer.categories == topo_map.categories
+    assert answer.most_likely_by_id() == dict(zip(ids.tolist(), mpe))
+    assert answer.most_probable_by_id() == {int(pid): topo_map.categories[c] for pid, c in zip(ids, best)}
     np.testing.assert_allclose(answer.place_novelty, np.arange(7.0))

@@ -12,6 +12,7 @@ from processes import run_python
 from topo_spn.data.bags import read_topics
 from topo_spn.data.msg_types import open_typestore, semantic_map_from_msg
 from topo_spn.demo.results import RECORDED_TOPICS
+from topo_spn.models.template.model import TemplateModel
 
 
 def test_demo_maps_infers_and_reports(ros_env, tmp_path):
@@ -28,17 +29,20 @@ def test_demo_maps_infers_and_reports(ros_env, tmp_path):
     # mostly connected: under load the mapper skips poses, and a few places can stay apart
     assert places > 20 and placeholders > 3 and edges >= 0.8 * (places - 1)
     assert 0 < answered <= revisions
-    accuracy = re.search(r"completion of placeholders .*: ([0-9.]+) on (\d+) placeholders \(majority class: ([0-9.]+)\)", text)
-    assert accuracy and int(accuracy.group(2)) > 0
-    assert 0.0 <= float(accuracy.group(1)) <= 1.0
-    visited = re.search(r"visited places: their own evidence alone ([0-9.]+), with the map \(MPE\) ([0-9.]+) on (\d+) places", text)
-    assert visited and int(visited.group(3)) > 0, text  # the classifier labelled them: no /rooms replayed
+    accuracy = re.search(r"completion of placeholders .*: MPE ([0-9.]+), marginals ([0-9.]+) on (\d+) placeholders \(majority class: ([0-9.]+)\)", text)
+    assert accuracy and int(accuracy.group(3)) > 0, text
+    assert all(0.0 <= float(accuracy.group(g)) <= 1.0 for g in (1, 2, 4))
+    visited = re.search(r"visited places: their own evidence alone ([0-9.]+), with the map: MPE ([0-9.]+), marginals ([0-9.]+) on (\d+) places", text)
+    assert visited and int(visited.group(4)) > 0, text  # the classifier labelled them: no /rooms replayed
     # classifier evidence only: ranked among held-out floors with a classifier's evidence
     novelty = re.search(r"novelty of the real floor: ([0-9.]+); with 1PO<->2PO swapped: ([0-9.]+)", text)
     assert novelty and all(0.0 <= float(v) <= 1.0 for v in novelty.groups()), text
     assert re.search(r"inference latency .*: median [0-9.]+ ms", text)
     assert (out / "semantic_map.png").stat().st_size > 10_000
     assert (out / "recorded" / "metadata.yaml").is_file()
+    # classifier-fed, as a robot: the published marginals are the instance SPN's prior mix (README, "Place classifier")
+    config = TemplateModel.load(out / "model.tspn").config
+    assert (config.beliefs, config.mixing) == ("partitions", "prior")
 
     _check_recorded_beliefs(out / "recorded")
 

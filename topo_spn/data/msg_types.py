@@ -246,6 +246,12 @@ class SemanticMapArrays:
     def most_likely_by_id(self) -> dict[int, str | None]:
         return dict(zip(self.place_ids.tolist(), self.most_likely))
 
+    def most_probable_by_id(self) -> dict[int, str]:
+        """Each place's category of highest marginal probability (what the marginals say,
+        beside the MPE's joint completion in ``most_likely``)."""
+        best = self.probabilities.argmax(axis=1)
+        return {pid: self.categories[c] for pid, c in zip(self.place_ids.tolist(), best.tolist())}
+
 
 def semantic_map_from_msg(msg: Any) -> SemanticMapArrays:
     """The arrays of a SemanticMap message; ``ValueError`` if their lengths disagree."""

@@ -74,17 +74,24 @@ def _say(text: str) -> None:
     print(f"demo: {text}", flush=True)
 
 
-def train_model(bags: list[Path], model_path: Path, classifier_novelty: bool) -> float:
+def train_model(bags: list[Path], model_path: Path, classifier_fed: bool) -> float:
     """Train the demo's template model on the mapper's own maps of the floors in ``bags``
-    (mapped offline, labelled from the rooms); with ``classifier_novelty`` its novelty is
-    also calibrated for maps whose evidence is a place classifier's (one classifier per
-    calibration fold, see :func:`~topo_spn.mapping.classifier_evidence.held_out_classifier_evidence`).
-    Returns the seconds it took."""
+    (mapped offline, labelled from the rooms). ``classifier_fed``: the model is for maps
+    whose evidence is a place classifier's, so its novelty is also calibrated for them (one
+    classifier per calibration fold, see
+    :func:`~topo_spn.mapping.classifier_evidence.held_out_classifier_evidence`) and its
+    beliefs are the instance SPN's prior mix, which beats map BP with such evidence (README,
+    "Place classifier"). Returns the seconds it took."""
     category_set = load_category_set("thesis4")
     sequences = [read_sequence_bag(bag) for bag in bags]
     maps = [category_set.apply(map_sequence_offline(sequence)) for sequence in sequences]
-    soft_evidence = held_out_classifier_evidence(sequences, maps, category_set) if classifier_novelty else None
-    config = TemplateConfig(train_partitions=10, fit=FitConfig(method="soft_em", epochs=20, progress=False))
+    soft_evidence = held_out_classifier_evidence(sequences, maps, category_set) if classifier_fed else None
+    config = TemplateConfig(
+        train_partitions=10,
+        fit=FitConfig(method="soft_em", epochs=20, progress=False),
+        beliefs="partitions" if classifier_fed else "map",
+        mixing="prior",
+    )
     start = time.perf_counter()
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # these SPNs are small: one thread is much faster than two
@@ -157,7 +164,7 @@ def run_demo(config: DemoConfig) -> DemoReport:
         held_out.poses = held_out.poses[: config.tour_poses]
         held_out_bag = write_sequence_bag(held_out, out / "held_out_tour", overwrite=True)
     model_path = out / "model.tspn"
-    seconds = train_model(train_bags, model_path, classifier_novelty=config.labels == "classifier")
+    seconds = train_model(train_bags, model_path, classifier_fed=config.labels == "classifier")
     _say(f"mapped and trained a template model on {len(train_bags)} floors in {seconds:.1f} s -> {model_path}")
 
     if config.labels == "classifier":

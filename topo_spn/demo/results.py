@@ -36,10 +36,12 @@ class DemoReport:
     map_revisions: int
     answered_revisions: int
     placeholder_accuracy: float  # MPE vs ground truth over placeholders with a known class
+    placeholder_marginal_accuracy: float  # the published marginals' most probable class, likewise
     placeholder_majority_accuracy: float  # the most frequent observed class, for comparison
     scored_placeholders: int
     visited_evidence_accuracy: float  # argmax of the visited places' own evidence (NaN: none had any)
     visited_accuracy: float  # MPE vs ground truth over visited places with a known class
+    visited_marginal_accuracy: float  # the published marginals' most probable class, likewise
     scored_visited: int
     novelty_real: float
     novelty_swapped: float
@@ -50,11 +52,11 @@ class DemoReport:
         return [
             f"mapped: {self.places} places ({self.placeholders} placeholders), {self.edges} edges, "
             f"{self.map_revisions} map revisions ({self.answered_revisions} answered; the rest coalesced)",
-            f"completion of placeholders (MPE vs the floor's ground truth): "
-            f"{self.placeholder_accuracy:.3f} on {self.scored_placeholders} placeholders "
+            f"completion of placeholders (vs the floor's ground truth): MPE {self.placeholder_accuracy:.3f}, "
+            f"marginals {self.placeholder_marginal_accuracy:.3f} on {self.scored_placeholders} placeholders "
             f"(majority class: {self.placeholder_majority_accuracy:.3f})",
-            f"visited places: their own evidence alone {self.visited_evidence_accuracy:.3f}, with the map (MPE) "
-            f"{self.visited_accuracy:.3f} on {self.scored_visited} places",
+            f"visited places: their own evidence alone {self.visited_evidence_accuracy:.3f}, with the map: "
+            f"MPE {self.visited_accuracy:.3f}, marginals {self.visited_marginal_accuracy:.3f} on {self.scored_visited} places",
             self._novelty_line(),
             f"inference latency (map received -> beliefs received): median {self.latency_ms_median:.1f} ms, "
             f"max {self.latency_ms_max:.1f} ms",
@@ -109,6 +111,7 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
     truth = ground_truth(final_map, floor, category_set)
     arrays = final_map.arrays()
     mpe = final_beliefs.most_likely_by_id()
+    most_probable = final_beliefs.most_probable_by_id()
     scored = [(pid, t) for pid, t, ph in zip(arrays.ids, truth, arrays.placeholder) if ph and t is not None]
     visited = [i for i, (t, ph) in enumerate(zip(truth, arrays.placeholder)) if not ph and t is not None]
     own = [final_map.categories[int(np.argmax(arrays.evidence[i]))] if arrays.has_evidence[i] else final_map.places[int(arrays.ids[i])].category
@@ -122,10 +125,12 @@ def evaluate(recording: Recording, floor: Sequence, category_set: CategorySet, m
         map_revisions=len(maps),
         answered_revisions=len({m.map_revision for _, m in beliefs}),
         placeholder_accuracy=_mean([mpe.get(int(pid)) == t for pid, t in scored]),
+        placeholder_marginal_accuracy=_mean([most_probable.get(int(pid)) == t for pid, t in scored]),
         placeholder_majority_accuracy=_mean([majority == t for _, t in scored]),
         scored_placeholders=len(scored),
         visited_evidence_accuracy=_mean([o == truth[i] for o, i in zip(own, visited)]),
         visited_accuracy=_mean([mpe.get(int(arrays.ids[i])) == truth[i] for i in visited]),
+        visited_marginal_accuracy=_mean([most_probable.get(int(arrays.ids[i])) == truth[i] for i in visited]),
         scored_visited=len(visited),
         novelty_real=model.infer(final_map, partitions=partitions).novelty,
         novelty_swapped=model.infer(swap_labels(final_map, *SWAP), partitions=partitions).novelty,
