@@ -7,16 +7,23 @@ on the other's (both directions), printing accuracy, macro accuracy, per-class r
 and ECE. The buildings differ in room sizes and in what their annotators called unknown,
 so this, not a split within a building, is what a robot in a new building gets.
 
+It also holds out each floor of a building in turn (trained on the building's other
+floors), because the scale augmentation trades one protocol for the other: scans scaled over
+a wider range transfer better to a building of other sizes and lose the sizes that tell the
+rooms apart within one building.
+
 Results (thesis4 with UN kept; accuracy / macro accuracy / NLL / ECE; Stockholm -> Freiburg,
 then Freiburg -> Stockholm; majority class .48 and .42):
 
-    logistic          .70 / .42 / 0.82 / .07    .52 / .41 / 1.51 / .22
-    logistic+scales   .69 / .44 / 0.86 / .06    .58 / .47 / 1.32 / .18
-    mlp               .67 / .41 / 1.01 / .15    .56 / .47 / 1.47 / .19
-    mlp+scales        .67 / .43 / 1.01 / .13    .60 / .51 / 1.16 / .17   (the default)
+    logistic               .70 / .42 / 0.82 / .07    .52 / .41 / 1.51 / .22
+    logistic+scales        .68 / .46 / 0.94 / .04    .61 / .50 / 1.20 / .14
+    mlp                    .67 / .41 / 1.01 / .15    .56 / .47 / 1.47 / .19
+    mlp+narrow scales      .67 / .43 / 1.01 / .13    .60 / .51 / 1.16 / .17   (0.8-1.25)
+    mlp+scales             .68 / .45 / 1.05 / .09    .63 / .53 / 1.06 / .13   (0.6-2, the default)
 
-Within a building (held-out floors) the default reaches .74 (Stockholm) and .82 (Freiburg):
-the features do tell the classes apart, the buildings disagree. Freiburg's one-person
+Stockholm's floors held out (accuracy / macro): the default .70 / .67, with the narrow
+scales .74 / .72. Within a building the features do tell the classes apart; across buildings
+the buildings disagree. Freiburg's one-person
 offices are larger than Stockholm's two-person ones (median free area seen 19.9 against
 15.9 m^2), so 1PO is never recognised across buildings; Stockholm calls a corridor-shaped
 printer area and its labs and kitchens unknown, Freiburg its bathrooms, stairs and a
@@ -41,6 +48,7 @@ CANDIDATES: dict[str, ClassifierConfig] = {
     "logistic": ClassifierConfig(kind="logistic", scales=(1.0,)),
     "logistic+scales": ClassifierConfig(kind="logistic"),
     "mlp": ClassifierConfig(kind="mlp", scales=(1.0,)),
+    "mlp+narrow scales": ClassifierConfig(scales=(0.8, 0.9, 1.0, 1.1, 1.25)),
     "mlp+scales": ClassifierConfig(),  # the default
 }
 
@@ -63,12 +71,35 @@ def cross_building(
     return scores
 
 
+def floors_held_out(
+    samples: dict[str, PlaceSamples], candidates: dict[str, ClassifierConfig]
+) -> dict[tuple[str, str], ClassifierScores]:
+    """Scores keyed by (candidate, "<building> floors held out"): each floor of a building of
+    several floors scored by a classifier trained on its other floors, pooled over the floors."""
+    scores = {}
+    for name, config in candidates.items():
+        for building, building_samples in samples.items():
+            floors = np.unique(building_samples.groups)
+            if len(floors) < 2:
+                continue
+            posteriors, labels = [], []
+            for floor in floors:
+                held_out = building_samples.groups == floor
+                classifier = PlaceClassifier.train(building_samples.subset(~held_out), config)
+                posteriors.append(classifier.posteriors(building_samples.scans.subset(held_out)))
+                labels.append(building_samples.labels[held_out])
+            scores[name, f"{building} floors held out"] = ClassifierScores.of(
+                np.concatenate(posteriors), np.concatenate(labels), building_samples.categories
+            )
+    return scores
+
+
 def format_scores(scores: dict[tuple[str, str], ClassifierScores]) -> str:
     lines = []
     for (name, direction), s in scores.items():
         recall = " ".join(f"{c} {r:.2f}" for c, r in s.accuracy.per_class.items() if not np.isnan(r))
         lines.append(
-            f"{name:16s} {direction:22s} acc {s.accuracy.overall:.3f} macro {s.accuracy.macro:.3f} "
+            f"{name:17s} {direction:26s} acc {s.accuracy.overall:.3f} macro {s.accuracy.macro:.3f} "
             f"NLL {s.nll:.3f} ECE {s.ece:.3f} | {recall}"
         )
     return "\n".join(lines)
@@ -80,7 +111,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--categories", default="thesis4", help="category set (UN is kept as a class)")
     parser.add_argument("--json", help="also write the scores to this JSON file")
     args = parser.parse_args(argv)
-    scores = cross_building(cold_samples(args.cold, args.categories), CANDIDATES)
+    samples = cold_samples(args.cold, args.categories)
+    scores = cross_building(samples, CANDIDATES) | floors_held_out(samples, CANDIDATES)
     print(format_scores(scores))
     if args.json:
         with open(args.json, "w") as file:
