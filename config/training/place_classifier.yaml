@@ -12,7 +12,7 @@ model:
   epochs: 300                # full-batch Adam
   learning_rate: 0.01
   weight_decay: 0.03
-  scales: [0.6, 0.75, 0.9, 1.0, 1.2, 1.5, 2.0]   # buildings differ in room sizes; [0.8, 0.9, 1.0, 1.1, 1.25] for a model trained where it runs
+  scales: [0.8, 0.9, 1.0, 1.1, 1.25]   # scale augmentation: buildings differ in room sizes (wider: README)
   calibration_folds: 3       # floor folds of the temperature fit
   min_likelihood: 0.001      # floor of every likelihood: no scan rules a category out
   seed: 0

@@ -9,20 +9,21 @@ so this, not a split within a building, is what a robot in a new building gets.
 
 It also holds out each floor of a building in turn (trained on the building's other
 floors), because the scale augmentation trades one protocol for the other: scans scaled over
-a wider range transfer better to a building of other sizes and lose the sizes that tell the
+a wider range transfer better between COLD's two buildings and lose the sizes that tell the
 rooms apart within one building.
 
 Results (thesis4 with UN kept; accuracy / macro accuracy / NLL / ECE; Stockholm -> Freiburg,
 then Freiburg -> Stockholm; majority class .48 and .42):
 
-    logistic               .70 / .42 / 0.82 / .07    .52 / .41 / 1.51 / .22
-    logistic+scales        .68 / .46 / 0.94 / .04    .61 / .50 / 1.20 / .14
-    mlp                    .67 / .41 / 1.01 / .15    .56 / .47 / 1.47 / .19
-    mlp+narrow scales      .67 / .43 / 1.01 / .13    .60 / .51 / 1.16 / .17   (0.8-1.25)
-    mlp+scales             .68 / .45 / 1.05 / .09    .63 / .53 / 1.06 / .13   (0.6-2, the default)
+    logistic          .70 / .42 / 0.82 / .07    .52 / .41 / 1.51 / .22
+    logistic+scales   .69 / .44 / 0.86 / .06    .58 / .47 / 1.32 / .18
+    mlp               .67 / .41 / 1.01 / .15    .56 / .47 / 1.47 / .19
+    mlp+scales        .67 / .43 / 1.01 / .13    .60 / .51 / 1.16 / .17   (0.8-1.25, the default)
+    mlp+wide scales   .68 / .45 / 1.05 / .09    .63 / .53 / 1.06 / .13   (0.6-2)
 
-Stockholm's floors held out (accuracy / macro): the default .70 / .67, with the narrow
-scales .74 / .72. Within a building the features do tell the classes apart; across buildings
+Floors held out (accuracy / macro, Stockholm then Freiburg): the default .74 / .72 and
+.82 / .62, the wide scales .70 / .67 and .79 / .58, the unscaled MLP .79 / .76 and .85 / .66.
+Within a building the features do tell the classes apart; across buildings
 the buildings disagree. Freiburg's one-person
 offices are larger than Stockholm's two-person ones (median free area seen 19.9 against
 15.9 m^2), so 1PO is never recognised across buildings; Stockholm calls a corridor-shaped
@@ -48,8 +49,8 @@ CANDIDATES: dict[str, ClassifierConfig] = {
     "logistic": ClassifierConfig(kind="logistic", scales=(1.0,)),
     "logistic+scales": ClassifierConfig(kind="logistic"),
     "mlp": ClassifierConfig(kind="mlp", scales=(1.0,)),
-    "mlp+narrow scales": ClassifierConfig(scales=(0.8, 0.9, 1.0, 1.1, 1.25)),
     "mlp+scales": ClassifierConfig(),  # the default
+    "mlp+wide scales": ClassifierConfig(scales=(0.6, 0.75, 0.9, 1.0, 1.2, 1.5, 2.0)),
 }
 
 

@@ -20,11 +20,11 @@ kept network is trained on all floors.
 Scale augmentation: the training scans are also used scaled by each of
 :attr:`ClassifierConfig.scales`. Buildings differ in size more than in shape (Freiburg's
 one-person offices are larger than Stockholm's two-person ones, its corridors wider), so
-absolute sizes transfer badly. The range is a trade (:mod:`topo_spn.classifier.compare`):
-on COLD, 0.6-2 against 0.8-1.25 raises accuracy across buildings by .025 (macro by .025) and
-lowers it by .04 within Stockholm, floors held out, because within one building the sizes do
-tell the rooms apart. A robot goes to new buildings, so the wide range is the default; a
-model trained on the building it will run in does better with the narrow one.
+absolute sizes transfer badly. On COLD it raised macro accuracy across buildings by .02-.07
+and Freiburg -> Stockholm accuracy by .03-.06, leaving the other direction's within .01
+(:mod:`topo_spn.classifier.compare`). Wider ranges (0.6-2) gain another .025 between
+COLD's two buildings but lose within a building and on synthetic floors (README, "Place
+classifier"), so the default stays at 0.8-1.25.
 
 Training is full-batch Adam from a seeded initialisation: same samples and config, same
 model (on one thread; torch's multithreaded reductions may differ in the last bits).
@@ -70,7 +70,7 @@ class ClassifierConfig:
     epochs: int = 300
     learning_rate: float = 0.01
     weight_decay: float = 0.03
-    scales: tuple[float, ...] = (0.6, 0.75, 0.9, 1.0, 1.2, 1.5, 2.0)
+    scales: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)
     calibration_folds: int = 3
     min_likelihood: float = 1e-3
     seed: int = 0
