@@ -23,12 +23,16 @@ then Freiburg -> Stockholm; majority class .48 and .42):
 
 Floors held out (accuracy / macro, Stockholm then Freiburg): the default .74 / .72 and
 .82 / .62, the wide scales .70 / .67 and .79 / .58, the unscaled MLP .79 / .76 and .85 / .66.
-Within a building the features do tell the classes apart; across buildings
-the buildings disagree. Freiburg's one-person
-offices are larger than Stockholm's two-person ones (median free area seen 19.9 against
-15.9 m^2), so 1PO is never recognised across buildings; Stockholm calls a corridor-shaped
-printer area and its labs and kitchens unknown, Freiburg its bathrooms, stairs and a
-printer room, so rooms and UN are confused in both directions.
+Scored on 16 synthetic floors (``--synthetic-floors``), trained on both buildings: the
+default .51, the wide scales .47, the unscaled MLP .56. So the wide scales' gain holds only
+between the buildings, and the default keeps 0.8-1.25.
+
+Within a building the features do tell the classes apart; across buildings the buildings
+disagree. Freiburg's one-person offices are larger than Stockholm's two-person ones
+(median free area seen 19.9 against 15.9 m^2), so 1PO is never recognised across
+buildings; Stockholm calls a corridor-shaped printer area and its labs and kitchens
+unknown, Freiburg its bathrooms, stairs and a printer room, so rooms and UN are confused in
+both directions.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from topo_spn.classifier.evaluation import ClassifierScores, score_classifier
 from topo_spn.classifier.model import ClassifierConfig, PlaceClassifier
 from topo_spn.classifier.samples import PlaceSamples, place_samples
 from topo_spn.data.cold import cold_buildings, iter_cold_sequences
+from topo_spn.data.synth import generate_floors
 from topo_spn.graph.categories import load_category_set
 
 CANDIDATES: dict[str, ClassifierConfig] = {
@@ -95,12 +100,31 @@ def floors_held_out(
     return scores
 
 
+def other_floors(
+    samples: dict[str, PlaceSamples],
+    candidates: dict[str, ClassifierConfig],
+    target: PlaceSamples,
+    target_name: str,
+) -> dict[tuple[str, str], ClassifierScores]:
+    """Scores keyed by (candidate, "<building> -> <target_name>") of classifiers trained on
+    each building and on all of them together ("all buildings"), scored on ``target``: floors
+    of another kind (synthetic ones), a check on a setting chosen between the buildings."""
+    training = dict(samples)
+    if len(samples) > 1:
+        training["all buildings"] = PlaceSamples.concatenate(samples.values())
+    return {
+        (name, f"{building} -> {target_name}"): score_classifier(PlaceClassifier.train(train, config), target)
+        for name, config in candidates.items()
+        for building, train in training.items()
+    }
+
+
 def format_scores(scores: dict[tuple[str, str], ClassifierScores]) -> str:
     lines = []
     for (name, direction), s in scores.items():
         recall = " ".join(f"{c} {r:.2f}" for c, r in s.accuracy.per_class.items() if not np.isnan(r))
         lines.append(
-            f"{name:17s} {direction:26s} acc {s.accuracy.overall:.3f} macro {s.accuracy.macro:.3f} "
+            f"{name:17s} {direction:40s} acc {s.accuracy.overall:.3f} macro {s.accuracy.macro:.3f} "
             f"NLL {s.nll:.3f} ECE {s.ece:.3f} | {recall}"
         )
     return "\n".join(lines)
@@ -110,10 +134,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cold", required=True, help="the COLD data folder (holding topomaps/)")
     parser.add_argument("--categories", default="thesis4", help="category set (UN is kept as a class)")
+    parser.add_argument(
+        "--synthetic-floors", type=int, default=16,
+        help="also score classifiers trained on COLD on this many synthetic floors (seed 21; 0: skip)",
+    )
     parser.add_argument("--json", help="also write the scores to this JSON file")
     args = parser.parse_args(argv)
     samples = cold_samples(args.cold, args.categories)
     scores = cross_building(samples, CANDIDATES) | floors_held_out(samples, CANDIDATES)
+    if args.synthetic_floors > 0:
+        synthetic = place_samples(generate_floors(args.synthetic_floors, seed=21), load_category_set(args.categories))
+        scores |= other_floors(samples, CANDIDATES, synthetic, f"{args.synthetic_floors} synthetic floors")
     print(format_scores(scores))
     if args.json:
         with open(args.json, "w") as file:

@@ -56,6 +56,21 @@ class PlaceSamples:
     def class_counts(self) -> np.ndarray:
         return np.bincount(self.labels, minlength=len(self.categories))
 
+    @staticmethod
+    def concatenate(parts: Iterable[PlaceSamples]) -> PlaceSamples:
+        """One sample set of several with the same categories; each part's floors stay
+        floors of their own (groups renumbered after the previous parts')."""
+        parts = list(parts)
+        if not parts or len({p.categories for p in parts}) != 1:
+            raise SampleError("concatenate needs at least one sample set, all with the same categories")
+        offsets = np.cumsum([0] + [int(p.groups.max(initial=-1)) + 1 for p in parts[:-1]])
+        return PlaceSamples(
+            Scan.concatenate([p.scans for p in parts]),
+            np.concatenate([p.labels for p in parts]),
+            np.concatenate([p.groups + offset for p, offset in zip(parts, offsets)]),
+            parts[0].categories,
+        )
+
 
 def labelled_places(
     sequence: Sequence, category_set: CategorySet, drop_unknown: bool = False
