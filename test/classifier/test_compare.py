@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from topo_spn.classifier import ClassifierConfig, PlaceClassifier, PlaceSamples, place_samples
-from topo_spn.classifier.compare import floors_held_out, other_floors
+from topo_spn.classifier.compare import floors_held_out, other_floors, train_per_building
 from topo_spn.classifier.evaluation import ClassifierScores, score_classifier
 from topo_spn.classifier.samples import SampleError
 from topo_spn.data.synth import generate_floors
@@ -44,7 +44,8 @@ def test_other_floors_trains_on_each_building_and_on_all_of_them() -> None:
     thesis4 = load_category_set("thesis4")
     samples = {"a": place_samples(floors[:2], thesis4), "b": place_samples(floors[2:4], thesis4)}
     target = place_samples(floors[4:], thesis4)
-    scores = other_floors(samples, {"quick": QUICK}, target, "floor 5")
+    candidates = {"quick": QUICK}
+    scores = other_floors(samples, candidates, train_per_building(samples, candidates), target, "floor 5")
     assert list(scores) == [("quick", "a -> floor 5"), ("quick", "b -> floor 5"), ("quick", "all buildings -> floor 5")]
 
     joined = PlaceSamples.concatenate(samples.values())

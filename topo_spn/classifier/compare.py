@@ -65,16 +65,29 @@ def cold_samples(cold_dir: str, category_set: str) -> dict[str, PlaceSamples]:
     return {b: place_samples(iter_cold_sequences(cold_dir, b, progress=False), categories) for b in cold_buildings(cold_dir)}
 
 
-def cross_building(
+def train_per_building(
     samples: dict[str, PlaceSamples], candidates: dict[str, ClassifierConfig]
+) -> dict[tuple[str, str], PlaceClassifier]:
+    """A classifier per (candidate, building), trained on that building's samples: trained
+    once, scored on every other building and on other floors."""
+    return {
+        (name, building): PlaceClassifier.train(train, config)
+        for name, config in candidates.items()
+        for building, train in samples.items()
+    }
+
+
+def cross_building(
+    samples: dict[str, PlaceSamples], classifiers: dict[tuple[str, str], PlaceClassifier]
 ) -> dict[tuple[str, str], ClassifierScores]:
-    """Scores keyed by (candidate, "<train building> -> <test building>")."""
-    scores = {}
-    for name, config in candidates.items():
-        for train, test in ((a, b) for a in samples for b in samples if a != b):
-            classifier = PlaceClassifier.train(samples[train], config)
-            scores[name, f"{train} -> {test}"] = score_classifier(classifier, samples[test])
-    return scores
+    """Scores keyed by (candidate, "<train building> -> <test building>") of
+    :func:`train_per_building`'s classifiers."""
+    return {
+        (name, f"{train} -> {test}"): score_classifier(classifier, samples[test])
+        for (name, train), classifier in classifiers.items()
+        for test in samples
+        if test != train
+    }
 
 
 def floors_held_out(
@@ -103,20 +116,23 @@ def floors_held_out(
 def other_floors(
     samples: dict[str, PlaceSamples],
     candidates: dict[str, ClassifierConfig],
+    classifiers: dict[tuple[str, str], PlaceClassifier],
     target: PlaceSamples,
     target_name: str,
 ) -> dict[tuple[str, str], ClassifierScores]:
-    """Scores keyed by (candidate, "<building> -> <target_name>") of classifiers trained on
-    each building and on all of them together ("all buildings"), scored on ``target``: floors
-    of another kind (synthetic ones), a check on a setting chosen between the buildings."""
-    training = dict(samples)
-    if len(samples) > 1:
-        training["all buildings"] = PlaceSamples.concatenate(samples.values())
-    return {
-        (name, f"{building} -> {target_name}"): score_classifier(PlaceClassifier.train(train, config), target)
-        for name, config in candidates.items()
-        for building, train in training.items()
-    }
+    """Scores keyed by (candidate, "<building> -> <target_name>") on ``target``, floors of
+    another kind (synthetic ones), of :func:`train_per_building`'s classifiers and of one per
+    candidate trained on all buildings together ("all buildings"): a check on a setting
+    chosen between the buildings."""
+    joined = PlaceSamples.concatenate(samples.values()) if len(samples) > 1 else None
+    scores = {}
+    for name, config in candidates.items():
+        trained = {building: classifiers[name, building] for building in samples}
+        if joined is not None:
+            trained["all buildings"] = PlaceClassifier.train(joined, config)
+        for building, classifier in trained.items():
+            scores[name, f"{building} -> {target_name}"] = score_classifier(classifier, target)
+    return scores
 
 
 def format_scores(scores: dict[tuple[str, str], ClassifierScores]) -> str:
@@ -141,10 +157,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--json", help="also write the scores to this JSON file")
     args = parser.parse_args(argv)
     samples = cold_samples(args.cold, args.categories)
-    scores = cross_building(samples, CANDIDATES) | floors_held_out(samples, CANDIDATES)
+    classifiers = train_per_building(samples, CANDIDATES)
+    scores = cross_building(samples, classifiers) | floors_held_out(samples, CANDIDATES)
     if args.synthetic_floors > 0:
         synthetic = place_samples(generate_floors(args.synthetic_floors, seed=21), load_category_set(args.categories))
-        scores |= other_floors(samples, CANDIDATES, synthetic, f"{args.synthetic_floors} synthetic floors")
+        scores |= other_floors(samples, CANDIDATES, classifiers, synthetic, f"{args.synthetic_floors} synthetic floors")
     print(format_scores(scores))
     if args.json:
         with open(args.json, "w") as file:
